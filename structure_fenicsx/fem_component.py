@@ -1,0 +1,119 @@
+"""Common machinery of the UFL components (membrane, truss).
+
+A component is given cells in GLOBAL node ids. It keeps only the nodes its cells use
+(renumbered, as dolfinx 0.5.2 needs), builds a dolfinx mesh of them embedded in 3D, compiles
+its forms once, and maps its local dofs (owned and ghost) to global nodes with one
+`NodeScatter`. Per step: gather displacement -> assemble the force form into a preallocated
+array -> add into the global internal force. The mesh stays the reference configuration
+(total Lagrangian); the displacement field `u` carries the motion.
+"""
+import numpy as np
+from dolfinx import fem
+
+from . import compat
+from .nodal_state import NodeScatter
+
+
+class FemComponent:
+    """Base class; subclasses set `cell_name`, `nodes_per_cell` and define the forms.
+
+    Subclass hooks: `_check(X_cells)` validates geometry/parameters (X_cells: (nc, k, 3) reference
+    coordinates in input order), `_forms(u, v)` returns (force, energy, mass) UFL forms, and
+    `stable_dt()` returns the component's stable step [s].
+    """
+    cell_name = None
+    nodes_per_cell = None
+
+    def __init__(self, cells, name):
+        cells = np.asarray(cells)
+        if cells.ndim != 2 or cells.shape[1] != self.nodes_per_cell:
+            raise ValueError(f"{name}: cells must be an (n, {self.nodes_per_cell}) array of node ids, got shape {cells.shape}")
+        if cells.shape[0] == 0:
+            raise ValueError(f"{name}: the mesh has no {self.cell_name} cells")
+        if not np.issubdtype(cells.dtype, np.integer):
+            raise ValueError(f"{name}: cell node ids must be integers")
+        for c in range(self.nodes_per_cell):
+            for d in range(c + 1, self.nodes_per_cell):
+                bad = np.nonzero(cells[:, c] == cells[:, d])[0]
+                if len(bad):
+                    raise ValueError(f"{name}: {self.cell_name} {bad[0]} repeats node {cells[bad[0], c]}")
+        self.name = name
+        self.cells = cells.astype(np.int64)
+        self.state = None
+
+    # -- set-up -------------------------------------------------------------------------
+    def attach(self, state):
+        """Build mesh, forms and scatter against the global nodal state (collective)."""
+        if self.cells.min() < 0 or self.cells.max() >= state.N:
+            bad = int(np.nonzero((self.cells < 0) | (self.cells >= state.N))[0][0])
+            raise ValueError(f"{self.name}: {self.cell_name} {bad} references a node that does not exist "
+                             f"(there are {state.N} nodes)")
+        self.state = state
+        self.X_cells = state.X[self.cells]
+        self._check(self.X_cells)
+        nodes, local_cells = np.unique(self.cells, return_inverse=True)
+        local_cells = local_cells.reshape(self.cells.shape)
+        if state.comm.rank == 0:
+            mesh = compat.create_mesh(state.comm, local_cells, state.X[nodes], self.cell_name)
+        else:
+            mesh = compat.create_mesh(state.comm, np.zeros((0, self.nodes_per_cell), np.int64),
+                                      np.zeros((0, 3)), self.cell_name)
+        mesh.name = self.name
+        self.mesh = mesh
+        V = compat.vector_space(mesh)
+        self.V = V
+        nc = compat.num_local_cells(mesh)
+        k = self.nodes_per_cell
+        dofs = compat.dofmap_array(V, nc, k)
+        geo = compat.geometry_dofmap_array(mesh, nc, k)
+        nloc = V.dofmap.index_map.size_local + V.dofmap.index_map.num_ghosts
+        dof_to_geo = np.full(nloc, -1, dtype=np.int64)
+        dof_to_geo[dofs.ravel()] = geo.ravel()
+        assert (dof_to_geo >= 0).all(), "a dof belongs to no local cell"
+        self.dof_gid = nodes[compat.geometry_input_index(mesh)[dof_to_geo]]
+        self.n_owned_dofs = V.dofmap.index_map.size_local
+        self.u = fem.Function(V, name=f"{self.name}_displacement")
+        self._b = np.zeros(3 * nloc)
+        self.scatter = NodeScatter(state, self.dof_gid)
+        self._u_vec = NodeScatter.wrap(self.u.x.array)
+        self._b_vec = NodeScatter.wrap(self._b)
+        import ufl
+        force, energy, mass = self._forms(self.u, ufl.TestFunction(V))
+        self._force_form = fem.form(force)
+        self._energy_form = fem.form(energy)
+        self._mass_form = fem.form(mass)
+
+    def add_mass(self):
+        """Add the lumped (row-sum) mass [kg] of this component into the global mass."""
+        self._b[:] = 0.0
+        fem.assemble_vector(self._b, self._mass_form)
+        self.scatter.add(self._b_vec, self.state.vec("m"))
+
+    # -- per step -------------------------------------------------------------------------
+    def pull_displacement(self):
+        """Copy the global displacement into this component's field (owned and ghost dofs)."""
+        self.scatter.gather(self.state.vec("u"), self._u_vec)
+
+    def add_internal_force(self):
+        """f_int += this component's internal force [N] at the current displacement."""
+        self.pull_displacement()
+        self._b[:] = 0.0
+        fem.assemble_vector(self._b, self._force_form)
+        self.scatter.add(self._b_vec, self.state.vec("f_int"))
+
+    def strain_energy(self):
+        """Stored strain energy [J] at the displacement last pulled (collective)."""
+        return self.state.sum(fem.assemble_scalar(self._energy_form))
+
+    def current_cell_coordinates(self):
+        """(nc, k, 3) current coordinates of ALL cells in input order, on every rank.
+
+        Needs the global displacement; used outside the hot loop (stable step, outputs)."""
+        from .structure import gather_global_displacement
+        U = gather_global_displacement(self.state)
+        return self.X_cells + U[self.cells]
+
+    def destroy(self):
+        for obj in (self._u_vec, self._b_vec):
+            obj.destroy()
+        self.scatter.destroy()

@@ -1,0 +1,54 @@
+"""XDMF output of the structure's displacement for ParaView: one file, one grid per component."""
+import re
+
+from dolfinx.io import XDMFFile
+
+
+class XdmfWriter:
+    """Writes each FEM component's mesh once and its displacement at every `write(t)`.
+
+    Open with `XdmfWriter(structure, "out/structure.xdmf")`; data go to the matching .h5.
+    The file is rewritten after each write, so a run that stops keeps what was written.
+
+    dolfinx 0.5.2 points every function grid at the FIRST mesh of the file
+    (`Grid[@GridType='Uniform'][1]`); with several meshes in one file we repoint each
+    component's time series at its own mesh after every write.
+    """
+
+    def __init__(self, structure, path):
+        self.path = str(path)
+        self.comm = structure.comm
+        self.components = [c for c in structure.components if hasattr(c, "mesh")]
+        self.file = XDMFFile(structure.comm, self.path, "w")
+        for c in self.components:
+            self.file.write_mesh(c.mesh)
+
+    def write(self, t):
+        for c in self.components:
+            c.pull_displacement()
+            self.file.write_function(c.u, t)
+        if len(self.components) > 1:
+            self.comm.Barrier()
+            if self.comm.rank == 0:
+                self._repoint()
+            self.comm.Barrier()
+
+    def _repoint(self):
+        index = {c.u.name: k for k, c in enumerate(self.components, start=1)}
+        coll = re.compile(r'<Grid Name="([^"]+)" GridType="Collection"')
+        with open(self.path) as f:
+            lines = f.readlines()
+        current = None
+        for i, line in enumerate(lines):
+            m = coll.search(line)
+            if m:
+                current = index.get(m.group(1))
+            elif current is not None and "xpointer" in line:
+                lines[i] = re.sub(r"\[@GridType='Uniform'\]\[\d+\]", f"[@GridType='Uniform'][{current}]", line)
+        with open(self.path, "w") as f:
+            f.writelines(lines)
+
+    def close(self):
+        self.file.close()
+        if len(self.components) > 1 and self.comm.rank == 0:
+            self._repoint()

@@ -1,0 +1,259 @@
+"""The structure: components on one global nodal state, advanced by explicit central difference.
+
+Central difference with lumped mass (Belytschko et al. 2000, box 6.1), velocities at half steps:
+
+    a_n       = M^-1 (f_grav + f_load + f_ext_n - f_int(u_n)) - alpha v_n
+    v_{n+1/2} = ((1 - alpha dt/2) v_{n-1/2} + dt M^-1 f_n) / (1 + alpha dt/2)
+    u_{n+1}   = u_n + dt v_{n+1/2}
+
+with mass-proportional damping alpha [1/s] (damping force -alpha m v, v_n the mean of the
+neighbouring half-step velocities). The first step starts from v_0 with a half step. Held dofs
+keep zero velocity. Energy terms are evaluated at integer steps: kinetic with v_n, strain and
+gravity with u_n; the work of applied loads and of the damping forces accumulates by the
+trapezoid rule in displacement increments, so the balance closes to O(dt^2).
+"""
+import numpy as np
+from mpi4py import MPI
+
+from .nodal_state import NodalState
+
+
+def gather_global_displacement(state):
+    """(N, 3) global displacement on every rank (collective; for outputs, not the hot loop)."""
+    parts = state.comm.allgather(state.u)
+    return np.concatenate(parts).reshape(-1, 3)
+
+
+def gather_global(state, arr):
+    return np.concatenate(state.comm.allgather(arr)).reshape(-1, 3)
+
+
+class StableStepError(ValueError):
+    """A requested time step above the stable limit."""
+
+
+class Structure:
+    """Holds the nodal state, the components and the loads; `step(dt)` advances it.
+
+    Build: `s = Structure(X)`, `s.add(component)`, `s.add_point_mass`, `s.fix`, `s.gravity = g`,
+    `s.damping = alpha`, `s.add_point_load`, then `s.finalize()` (collective).
+    """
+
+    def __init__(self, X, comm=MPI.COMM_WORLD):
+        self.state = NodalState(X, comm)
+        self.comm = comm
+        self.components = []
+        self.gravity = np.zeros(3)
+        self.damping = 0.0
+        self._point_masses = []
+        self._point_loads = []
+        self._fixed = []
+        self.finalized = False
+        self.time = 0.0
+        self.steps = 0
+
+    # -- building -------------------------------------------------------------------------
+    def add(self, component):
+        names = {c.name for c in self.components}
+        if component.name in names:
+            raise ValueError(f"two components are named {component.name!r}")
+        self.components.append(component)
+        return component
+
+    def _check_nodes(self, nodes, what):
+        nodes = np.atleast_1d(np.asarray(nodes, dtype=np.int64))
+        if len(nodes) and (nodes.min() < 0 or nodes.max() >= self.state.N):
+            raise ValueError(f"{what}: node {int(nodes[(nodes < 0) | (nodes >= self.state.N)][0])} "
+                             f"does not exist (there are {self.state.N} nodes)")
+        return nodes
+
+    def add_point_mass(self, nodes, masses):
+        """Point masses [kg] at global nodes (e.g. the foot weights)."""
+        nodes = self._check_nodes(nodes, "point mass")
+        masses = np.broadcast_to(np.asarray(masses, dtype=float), nodes.shape)
+        if np.any(~np.isfinite(masses)) or np.any(masses < 0):
+            raise ValueError("point mass: masses must be >= 0 [kg]")
+        self._point_masses.append((nodes, masses.copy()))
+
+    def add_point_load(self, nodes, force):
+        """Constant force [N] (3-vector or (n, 3)) on global nodes."""
+        nodes = self._check_nodes(nodes, "point load")
+        force = np.broadcast_to(np.asarray(force, dtype=float), (len(nodes), 3))
+        self._point_loads.append((nodes, force.copy()))
+
+    def fix(self, nodes, dofs="xyz"):
+        """Hold the listed directions ('x', 'y', 'z' letters) of global nodes at zero displacement."""
+        nodes = self._check_nodes(nodes, "support")
+        comps = ["xyz".index(ch) for ch in dofs]
+        self._fixed.append((nodes, comps))
+
+    def finalize(self):
+        """Build meshes, forms and scatters; assemble masses and gravity (collective)."""
+        st = self.state
+        for c in self.components:
+            c.attach(st)
+        st.m[:] = 0.0
+        for c in self.components:
+            c.add_mass()
+        m3 = st.m.reshape(-1, 3)
+        for nodes, masses in self._point_masses:
+            own, loc = st.owned_mask(nodes)
+            np.add.at(m3, (loc, slice(None)), masses[own][:, None])
+        fixed3 = st.fixed.reshape(-1, 3)
+        for nodes, comps in self._fixed:
+            own, loc = st.owned_mask(nodes)
+            for k in comps:
+                fixed3[loc, k] = 1.0
+        self.free = st.fixed == 0.0
+        lonely = self.free & (st.m <= 0.0)
+        if st.sum(int(lonely.sum())):
+            node = int(np.nonzero(lonely)[0][0] // 3 + st.node_range[0]) if lonely.any() else -1
+            raise ValueError(f"node {node} has no mass and is not held: every free node needs mass "
+                             "(is it used by no component?)" if node >= 0 else
+                             "a free node has no mass (is it used by no component?)")
+        self.inv_m = np.where(self.free, 1.0 / np.where(st.m > 0, st.m, 1.0), 0.0)
+        self.f_grav = (m3 * self.gravity[None, :]).ravel()
+        self.f_load = np.zeros_like(st.u)
+        f3 = self.f_load.reshape(-1, 3)
+        for nodes, force in self._point_loads:
+            own, loc = st.owned_mask(nodes)
+            np.add.at(f3, loc, force[own])
+        self._started = False
+        self._v_prev_half = np.zeros_like(st.u)
+        self.dissipated = 0.0
+        self.external_work = 0.0
+        self._a = np.zeros_like(st.u)
+        self._vn = np.zeros_like(st.u)
+        self.finalized = True
+
+    # -- time step ------------------------------------------------------------------------
+    def stable_dt(self):
+        """(dt, per-component dict) [s]: min of the components' steps, reduced for damping."""
+        per = {c.name: self.comm.allreduce(c.stable_dt(), op=MPI.MIN) for c in self.components}
+        dt = min(per.values()) if per else np.inf
+        if self.damping > 0 and np.isfinite(dt):
+            omega = 2.0 / dt
+            xi = self.damping / (2.0 * omega)
+            dt = dt * (np.sqrt(1.0 + xi * xi) - xi)
+        return dt, per
+
+    def check_dt(self, dt, force=False):
+        """Refuse dt above the stable step (StableStepError) unless `force`."""
+        limit, per = self.stable_dt()
+        if not (dt > 0 and np.isfinite(dt)):
+            raise ValueError(f"time step dt = {dt} must be a positive number [s]")
+        if dt > limit and not force:
+            worst = min(per, key=per.get)
+            raise StableStepError(f"time step dt = {dt:.4g} s is above the stable step {limit:.4g} s "
+                                  f"(set by component {worst!r}); lower dt or force it")
+        return limit
+
+    def internal_force(self):
+        """Recompute f_int at the current displacement (collective)."""
+        st = self.state
+        st.f_int[:] = 0.0
+        for c in self.components:
+            c.add_internal_force()
+        return st.f_int
+
+    def step(self, dt):
+        """Advance one step of dt [s] (collective). Returns nothing; see `energies`."""
+        st = self.state
+        self.internal_force()
+        f_applied = self.f_load + st.f_ext
+        f = self.f_grav + f_applied - st.f_int
+        a = self._a
+        np.multiply(f, self.inv_m, out=a)
+        al = self.damping
+        v = st.v
+        vn = self._vn
+        vprev = self._v_prev_half
+        if not self._started:
+            # start: v holds v_0; half step with damping evaluated at v_0. For the work
+            # bookkeeping the displacement increment before t_0 is zero (vprev = 0).
+            vn[:] = v
+            vprev[:] = 0.0
+            v += 0.5 * dt * (a - al * v)
+            self._started = True
+        else:
+            vprev[:] = v
+            v *= (1.0 - 0.5 * al * dt)
+            v += dt * a
+            v /= (1.0 + 0.5 * al * dt)
+            vn[:] = 0.5 * (vprev + v)
+        v[~self.free] = 0.0
+        vn[~self.free] = 0.0
+        # Work of a force f over [t_k, t_k+1] by the trapezoid rule in displacement,
+        # (u_k+1 - u_k) . (f_k + f_k+1) / 2 (Belytschko et al. 2000, sec. 6.2.3): exact for a
+        # constant load. Summed, step n contributes f_n . (du_n-1 + du_n)/2; the value at t_n
+        # takes back f_n . du_n / 2 (see `energies`).
+        half_du = 0.5 * dt * (vprev + v)
+        self._work_inc = st.sum(float(np.dot(f_applied, half_du)))
+        self._work_tail = st.sum(float(np.dot(f_applied, v))) * 0.5 * dt
+        self.external_work += self._work_inc
+        if al > 0:
+            fd = al * st.m * vn
+            self._dissip_inc = st.sum(float(np.dot(fd, half_du)))
+            self._dissip_tail = st.sum(float(np.dot(fd, v))) * 0.5 * dt
+            self.dissipated += self._dissip_inc
+        else:
+            self._dissip_tail = 0.0
+        self._dt_last = dt
+        st.u += dt * v
+        for c in self.components:
+            hook = getattr(c, "after_step", None)
+            if hook is not None:
+                hook(dt)
+        self.time += dt
+        self.steps += 1
+
+    # -- energy and reactions -------------------------------------------------------------
+    def energies(self):
+        """Energy terms [J] at the time of the last completed step's start (t_n).
+
+        Call right after `step`: kinetic uses v_n, strain/gravity use u_n, and the accumulated
+        dissipation/work are counted up to t_n. Returns a dict with `balance` = initial total
+        minus current total (zero for a perfect scheme)."""
+        st = self.state
+        dt = self._dt_last
+        u_n = st.u - dt * st.v
+        kinetic = 0.5 * st.sum(float(np.dot(st.m * self._vn, self._vn)))
+        u_save = st.u.copy()
+        st.u[:] = u_n
+        strain = 0.0
+        for c in self.components:
+            c.pull_displacement()
+            strain += c.strain_energy()
+        st.u[:] = u_save
+        grav = -st.sum(float(np.dot(self.f_grav, u_n)))
+        dissip = self.dissipated - self._dissip_tail
+        work = self.external_work - self._work_tail
+        return dict(time=self.time - dt, kinetic=kinetic, strain=strain,
+                    gravity_potential=grav, dissipated=dissip, external_work=work,
+                    total=kinetic + strain + grav + dissip - work)
+
+    def kinetic_energy_half(self):
+        st = self.state
+        return 0.5 * st.sum(float(np.dot(st.m * st.v, st.v)))
+
+    def reactions(self):
+        """Total support reaction force [N] (3,) at the current displacement (collective)."""
+        st = self.state
+        self.internal_force()
+        r = (st.f_int - self.f_grav - self.f_load - st.f_ext)
+        r = np.where(self.free, 0.0, r).reshape(-1, 3).sum(axis=0)
+        return self.comm.allreduce(r, op=MPI.SUM)
+
+    def total_mass(self):
+        """Total lumped mass [kg] of all components and point masses (collective)."""
+        return self.state.sum(float(self.state.m.sum()) / 3.0)
+
+    def displacement(self):
+        """(N, 3) global displacement on every rank (collective)."""
+        return gather_global_displacement(self.state)
+
+    def destroy(self):
+        for c in self.components:
+            c.destroy()
+        self.state.destroy()
+

@@ -1,0 +1,42 @@
+"""Run under 1 or N MPI ranks: a prestressed net pinned at its corners and held by ropes from
+its edge nodes to anchors, sagging under gravity and a point load. Writes the final global
+displacement (rank 0) to the .npy path given as argv[1]. Used by tests/test_mpi.py."""
+import sys
+
+import numpy as np
+from mpi4py import MPI
+
+sys.path.insert(0, __file__.rsplit("/tests/", 1)[0])
+from meshes.flat_net import rectangle, node_at  # noqa: E402
+from structure_fenicsx.membrane import Membrane  # noqa: E402
+from structure_fenicsx.structure import Structure  # noqa: E402
+from structure_fenicsx.truss import Truss  # noqa: E402
+
+X, cells, edge = rectangle(12, 10, 3.0, 2.5)
+rng = np.random.default_rng(5)
+cells = np.array([rng.permutation(c) for c in cells])            # arbitrary node order
+# rope anchors below the four edge midpoints; ropes share the edge nodes with the net
+mids = [node_at(X, p) for p in ((1.5, 0, 0), (1.5, 2.5, 0), (0, 1.25, 0), (3.0, 1.25, 0))]
+anchors = X[mids] + np.array([0.0, 0.0, -1.0])
+Xall = np.vstack([X, anchors])
+ropes = np.array([[mids[i], len(X) + i] for i in range(4)])
+corners = [node_at(X, p) for p in ((0, 0, 0), (3, 0, 0), (0, 2.5, 0), (3, 2.5, 0))]
+
+s = Structure(Xall, MPI.COMM_WORLD)
+s.add(Membrane(cells, 8.6e-3, 581.4, 0.23e8, 1.40e8, 0.81e8, 0.3, direction=(1, 0.2, 0), prestress=(2e4, 1e4, 0)))
+s.add(Truss(ropes, E=1.1e11, A=1.16e-4, density=7850, no_compression=True, name="ropes"))
+s.fix(corners)
+s.fix(np.arange(len(X), len(Xall)))
+s.gravity = np.array([0.0, 0.0, -9.81])
+s.damping = 2.0
+s.add_point_load([node_at(X, (1.2, 1.0, 0))], (0.0, 0.0, -300.0))
+s.finalize()
+dt = 0.8 * s.stable_dt()[0]
+for k in range(1500):
+    s.step(dt)
+U = s.displacement()
+e = s.energies()
+if MPI.COMM_WORLD.rank == 0:
+    np.save(sys.argv[1], U)
+    print("ranks", MPI.COMM_WORLD.size, "max |u|", np.abs(U).max(), "strain", e["strain"])
+s.destroy()
