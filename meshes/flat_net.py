@@ -32,3 +32,35 @@ def rectangle(nx, ny, lx=1.0, ly=1.0):
 def node_at(X, point):
     """Index of the node nearest to `point`."""
     return int(np.argmin(np.linalg.norm(X - np.asarray(point, dtype=float), axis=1)))
+
+
+def rectangle_groups(size, divisions, origin=(0.0, 0.0, 0.0), axis_u=(1.0, 0.0, 0.0), axis_v=(0.0, 0.0, 1.0)):
+    """A rectangle placed in 3D with named groups, for scenes.
+
+    The rectangle spans size[0] along axis_u and size[1] along axis_v (orthogonalised against
+    axis_u) from `origin`. Returns (X (N, 3), groups) with groups name -> (kind, cells):
+    "net" triangles; node groups "boundary", "corners", "edge_u0", "edge_u1" (v = 0 and v = size[1]
+    edges run along u), "edge_v0", "edge_v1"; and line groups "line_u0", "line_u1",
+    "line_v0", "line_v1" (the edges as ordered 2-node segments, e.g. for ropes).
+    """
+    u = np.asarray(axis_u, float)
+    u = u / np.linalg.norm(u)
+    v = np.asarray(axis_v, float)
+    v = v - (v @ u) * u
+    if np.linalg.norm(v) < 1e-12:
+        raise ValueError("mesh: axis_v is parallel to axis_u")
+    v = v / np.linalg.norm(v)
+    nx, ny = int(divisions[0]), int(divisions[1])
+    lx, ly = float(size[0]), float(size[1])
+    if lx <= 0 or ly <= 0:
+        raise ValueError(f"mesh: size must be positive, got {size}")
+    X2, cells, boundary = rectangle(nx, ny, lx, ly)
+    X = np.asarray(origin, float)[None, :] + X2[:, :1] * u[None, :] + X2[:, 1:2] * v[None, :]
+    idx = np.arange(len(X2)).reshape(ny + 1, nx + 1)
+    edges = {"edge_u0": idx[0, :], "edge_u1": idx[-1, :], "edge_v0": idx[:, 0], "edge_v1": idx[:, -1]}
+    groups = {"net": ("triangle", cells), "boundary": ("node", boundary),
+              "corners": ("node", np.array([idx[0, 0], idx[0, -1], idx[-1, 0], idx[-1, -1]]))}
+    for name, nodes in edges.items():
+        groups[name] = ("node", nodes)
+        groups["line" + name[4:]] = ("line", np.column_stack([nodes[:-1], nodes[1:]]))
+    return X, groups

@@ -41,6 +41,10 @@ class FemComponent:
         self.cells = cells.astype(np.int64)
         self.state = None
 
+    def node_ids(self):
+        """Global ids of the nodes this component uses."""
+        return np.unique(self.cells)
+
     # -- set-up -------------------------------------------------------------------------
     def attach(self, state):
         """Build mesh, forms and scatter against the global nodal state (collective)."""

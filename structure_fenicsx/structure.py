@@ -104,13 +104,15 @@ class Structure:
             own, loc = st.owned_mask(nodes)
             for k in comps:
                 fixed3[loc, k] = 1.0
+        # nodes no component uses (e.g. a rigid wall's nodes in a shared mesh file) are inert:
+        # hold them. A used free node always has mass (densities are > 0).
+        used = np.zeros(st.N, bool)
+        for c in self.components:
+            used[c.node_ids()] = True
+        for nodes, masses in self._point_masses:
+            used[nodes[masses > 0]] = True
+        fixed3[~used[st.node_range[0]:st.node_range[1]]] = 1.0
         self.free = st.fixed == 0.0
-        lonely = self.free & (st.m <= 0.0)
-        if st.sum(int(lonely.sum())):
-            node = int(np.nonzero(lonely)[0][0] // 3 + st.node_range[0]) if lonely.any() else -1
-            raise ValueError(f"node {node} has no mass and is not held: every free node needs mass "
-                             "(is it used by no component?)" if node >= 0 else
-                             "a free node has no mass (is it used by no component?)")
         self.inv_m = np.where(self.free, 1.0 / np.where(st.m > 0, st.m, 1.0), 0.0)
         self.f_grav = (m3 * self.gravity[None, :]).ravel()
         self.f_load = np.zeros_like(st.u)
@@ -226,7 +228,8 @@ class Structure:
             strain += c.strain_energy()
         st.u[:] = u_save
         grav = -st.sum(float(np.dot(self.f_grav, u_n)))
-        dissip = self.dissipated - self._dissip_tail
+        dissip = self.dissipated - self._dissip_tail + sum(
+            c.dissipated() for c in self.components if hasattr(c, "dissipated"))
         work = self.external_work - self._work_tail
         return dict(time=self.time - dt, kinetic=kinetic, strain=strain,
                     gravity_potential=grav, dissipated=dissip, external_work=work,

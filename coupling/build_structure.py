@@ -1,0 +1,114 @@
+"""Builds the structure a scene declares: mesh + groups -> Structure with its components.
+
+Imports dolfinx (through structure_fenicsx) only when called, so DEM-only scenes never load it.
+"""
+import numpy as np
+
+from .scene import SceneError, resolve_path
+
+
+def load_mesh(scene):
+    """(X (N, 3), groups) of the scene's [mesh], or (None, {}) when it has none."""
+    m = scene["mesh"]
+    if m is None:
+        return None, {}
+    fname = scene["_file"]
+    if m["generator"] == "rectangle":
+        from meshes.flat_net import rectangle_groups
+        nx, ny = m["divisions"]
+        if nx < 1 or ny < 1:
+            raise SceneError(f"{fname}: [mesh].divisions: must be >= 1 (got {m['divisions']})")
+        if min(m["size"]) <= 0:
+            raise SceneError(f"{fname}: [mesh].size: must be > 0 (got {m['size']})")
+        try:
+            return rectangle_groups(m["size"], m["divisions"], m["origin"], m["axis_u"], m["axis_v"])
+        except ValueError as e:
+            raise SceneError(f"{fname}: [mesh]: {e}") from None
+    from meshes.gmsh_io import read_msh
+    path = resolve_path(scene, m["file"], "[mesh].file")
+    try:
+        return read_msh(path)
+    except ValueError as e:
+        raise SceneError(f"{fname}: [mesh].file: {e}") from None
+
+
+def group_cells(scene, groups, name, kind, where):
+    if name not in groups:
+        raise SceneError(f"{scene['_file']}: {where}: group {name!r} is not in the mesh "
+                         f"(groups: {', '.join(sorted(groups)) or 'none'})")
+    k, cells = groups[name]
+    if kind is not None and k != kind:
+        raise SceneError(f"{scene['_file']}: {where}: group {name!r} holds {k}s, expected {kind}s")
+    return cells
+
+
+def select_nodes(scene, groups, n_nodes, entry, where):
+    """Node ids of an entry with `group` or `nodes`."""
+    if entry.get("group") is not None:
+        nodes = np.unique(group_cells(scene, groups, entry["group"], None, where + ".group"))
+    else:
+        nodes = np.asarray(entry["nodes"], np.int64)
+        bad = nodes[(nodes < 0) | (nodes >= n_nodes)] if n_nodes else nodes
+        if len(bad):
+            raise SceneError(f"{scene['_file']}: {where}.nodes: node {int(bad[0])} does not exist "
+                             f"(the mesh has {n_nodes} nodes)")
+    if len(nodes) == 0:
+        raise SceneError(f"{scene['_file']}: {where}: selects no node")
+    return nodes
+
+
+def cable_path(scene, groups, n_nodes, entry, where):
+    from meshes.gmsh_io import ordered_path
+    if entry.get("group") is not None:
+        seg = group_cells(scene, groups, entry["group"], "line", where + ".group")
+        try:
+            return ordered_path(seg, where)
+        except ValueError as e:
+            raise SceneError(f"{scene['_file']}: {e}") from None
+    return select_nodes(scene, groups, n_nodes, {"nodes": entry["nodes"]}, where)
+
+
+def build_structure(scene, X, groups, comm):
+    """Structure with every declared component, support, mass and load (not finalized)."""
+    from structure_fenicsx.membrane import Membrane
+    from structure_fenicsx.structure import Structure
+    from structure_fenicsx.truss import Truss
+
+    fname = scene["_file"]
+    N = len(X)
+    s = Structure(X, comm)
+    s.gravity = np.asarray(scene["gravity"]["vector"], float)
+    s.damping = scene["structure"]["damping"]
+    used = np.zeros(N, bool)
+    try:
+        for i, m in enumerate(scene["membrane"]):
+            cells = group_cells(scene, groups, m["group"], "triangle", f"[[membrane]] {i}.group")
+            used[cells.ravel()] = True
+            s.add(Membrane(cells, thickness=m["thickness"], density=m["density"], Ex=m["Ex"], Ey=m["Ey"],
+                           G=m["G"], nu_xy=m["nu_xy"], poisson_convention=m["poisson_convention"],
+                           direction=m["direction"], prestress=m["prestress"], name=m["name"]))
+        for i, t in enumerate(scene["truss"]):
+            cells = group_cells(scene, groups, t["group"], "line", f"[[truss]] {i}.group")
+            used[cells.ravel()] = True
+            s.add(Truss(cells, E=t["E"], A=t["A"], density=t["density"], prestress=t["prestress"],
+                        no_compression=t["no_compression"], name=t["name"]))
+        for i, c in enumerate(scene["sliding_cable"]):
+            from structure_fenicsx.sliding_cable import SlidingCableComponent
+            path = cable_path(scene, groups, N, c, f"[[sliding_cable]] {i}")
+            used[path] = True
+            s.add(SlidingCableComponent(path, E=c["E"], A=c["A"], density=c["density"], prestress=c["prestress"],
+                                        friction=c["friction"], no_compression=c["no_compression"], name=c["name"]))
+        for i, sup in enumerate(scene["support"]):
+            s.fix(select_nodes(scene, groups, N, sup, f"[[support]] {i}"), sup["dofs"])
+        for i, pm in enumerate(scene["point_mass"]):
+            nodes = select_nodes(scene, groups, N, pm, f"[[point_mass]] {i}")
+            mass = pm["mass"] if pm["mass"] is not None else pm["total"] / len(nodes)
+            s.add_point_mass(nodes, mass)
+            used[nodes] = True
+        for i, pl in enumerate(scene["point_load"]):
+            s.add_point_load(select_nodes(scene, groups, N, pl, f"[[point_load]] {i}"), pl["force"])
+    except SceneError:
+        raise
+    except ValueError as e:
+        raise SceneError(f"{fname}: {e}") from None
+    return s, used
