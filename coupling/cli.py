@@ -1,35 +1,102 @@
-"""Command-line entry point `rockfall`.
+"""Command-line entry point `rockfall` (contract: shared DESIGN.md section 3).
 
-Scene files, `check`, `sweep` and `convergence` arrive with the coupling/scene issue; until then
-`rockfall run` with no scene runs the embedded default, which today is the structure demo
-`demos/net_sag.py` (it becomes the T092 attenuator scene when that lands).
+    rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...]
+    rockfall check SCENE.toml [--set KEY=VALUE ...]
+
+With no SCENE, `rockfall run` runs the embedded default scene. Every scene or input problem
+prints one line `rockfall: error: ...` and exits 2; a run stopped by a blow-up exits 3 after
+writing what it had.
 """
 import argparse
+import json
+import logging
 import os
-import runpy
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEFAULT_SCENE = os.path.join(ROOT, "demos", "default.toml")
+
+
+def _err(msg, code=2):
+    print(f"rockfall: error: {msg}", file=sys.stderr)
+    return code
+
+
+def _load(args):
+    from .scene import load_scene
+    path = args.scene or DEFAULT_SCENE
+    return load_scene(path, args.set or ())
+
+
+def _fmt(v):
+    if isinstance(v, float):
+        return f"{v:.4g}"
+    return str(v)
+
+
+def cmd_check(args):
+    from .simulation import Simulation
+    scene = _load(args)
+    sim = Simulation(scene, out=None)
+    d = sim.describe()
+    if sim.rank == 0:
+        print(f"scene: {d['scene']}  ({scene['_file']})")
+        if "nodes" in d:
+            print(f"mesh nodes: {d['nodes']}")
+        for c in d["components"]:
+            rest = ", ".join(f"{k} {_fmt(v)}" for k, v in c.items() if k not in ("name", "kind") and v is not None)
+            print(f"  {c['kind']:<22s} {c['name']:<16s} {rest}")
+        for k, v in d["limits"].items():
+            print(f"  stable step {k:<30s} {_fmt(v)} s")
+        if d.get("dem_dt_recommended"):
+            print(f"  DEM recommended step (contact accuracy)   {_fmt(d['dem_dt_recommended'])} s, "
+                  f"{d['subcycles']} DEM sub-step(s) per step")
+        print(f"dt: {_fmt(d['dt'])} s ({'auto' if scene['time']['dt'] == 'auto' else 'given'}), "
+              f"steps: {d['steps']}, end: {_fmt(scene['time']['end'])} s, ranks: {d['ranks']}")
+    sim.destroy()
+    return 0
+
+
+def cmd_run(args):
+    from .simulation import Simulation, RunStopped
+    scene = _load(args)
+    out = args.out or os.path.join("out", scene["scene"]["name"].replace(" ", "_"))
+    sim = Simulation(scene, out=out)
+    try:
+        summary = sim.run()
+    except RunStopped as e:
+        return _err(f"run stopped: {e}; outputs so far are in {out}", 3)
+    finally:
+        sim.destroy()
+    if sim.rank == 0:
+        keys = ("wall_time_s", "steps", "dt", "max_energy_balance_error", "final_positions",
+                "max_net_displacement", "peak_forces")
+        for k in keys:
+            print(f"{k:>26s}: {json.dumps(summary[k], default=float) if not isinstance(summary[k], float) else _fmt(summary[k])}")
+        print(f"{'outputs':>26s}: {out}")
+    return 0
 
 
 def main(argv=None):
+    logging.getLogger().setLevel(logging.WARNING)
     p = argparse.ArgumentParser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
     sub = p.add_subparsers(dest="cmd", required=True)
-    r = sub.add_parser("run", help="run a scene (no scene: the embedded default)")
-    r.add_argument("scene", nargs="?", help="scene file (TOML); not supported yet")
-    r.add_argument("--out", default="out/default", help="output folder")
-    a = p.parse_args(argv)
-    if a.cmd == "run":
-        if a.scene is not None:
-            print(f"rockfall: error: scene files are not supported yet ({a.scene}); "
-                  "run without a scene for the embedded default", file=sys.stderr)
-            return 2
-        sys.argv = ["net_sag.py", "--out", a.out]
-        try:
-            runpy.run_path(os.path.join(ROOT, "demos", "net_sag.py"), run_name="__main__")
-        except SystemExit as e:
-            return int(e.code or 0)
-    return 0
+    for name, help_ in (("run", "run a scene (no scene: the embedded default)"),
+                        ("check", "validate a scene and print components, counts, stable steps and dt")):
+        q = sub.add_parser(name, help=help_)
+        q.add_argument("scene", nargs="?", help="scene file (TOML)")
+        q.add_argument("--set", action="append", metavar="KEY=VALUE",
+                       help="override a scene key, e.g. --set time.end=0.5 --set rock.0.velocity=[0,-5,0]")
+        if name == "run":
+            q.add_argument("--out", help="output folder (default out/<scene name>)")
+    args = p.parse_args(argv)
+    from .scene import SceneError
+    try:
+        return {"run": cmd_run, "check": cmd_check}[args.cmd](args)
+    except SceneError as e:
+        return _err(str(e))
+    except (ValueError, OSError) as e:
+        return _err(str(e).splitlines()[0] if str(e) else type(e).__name__)
 
 
 if __name__ == "__main__":

@@ -178,8 +178,8 @@ ARRAYS = {
         "position": Key("vec3", REQUIRED, "m", "initial centre of mass"),
         "velocity": Key("vec3", [0.0, 0.0, 0.0], "m/s", "initial velocity"),
         "angular_velocity": Key("vec3", [0.0, 0.0, 0.0], "rad/s", "initial angular velocity, world frame"),
-        "rotation_axis": Key("vec3", [0.0, 0.0, 1.0], "-", "initial orientation: rotation axis (from the principal frame)", nonzero_vec),
-        "rotation_angle": Key("float", 0.0, "deg", "initial orientation: rotation angle about rotation_axis"),
+        "rotation_axis": Key("vec3", [0.0, 0.0, 1.0], "-", "initial orientation: the cluster file's geometry is rotated about its centre of mass by rotation_angle about this axis", nonzero_vec),
+        "rotation_angle": Key("float", 0.0, "deg", "initial orientation angle (e.g. the paper's alpha_DE)"),
         **MATERIAL_KEYS,
     },
     "wall": {

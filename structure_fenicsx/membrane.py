@@ -9,16 +9,18 @@ orthonormal basis {e1, e2} of the reference element are eq. 14's transformed str
 The material frame comes from a user-given direction d projected on each element,
 e1 = P d / |P d|, e2 = n x e1 (n the reference cell normal): it never depends on node order
 (a reversed orientation flips e2, which flips E12 and S12 together, so forces are unchanged).
-Stress: S = S_pre + C {E11, E22, 2E12} (Münsch-Reinhardt, eq. 11); internal virtual work
-t * S : dE over the reference area. The strain is constant per element: one quadrature point
-is exact.
+Stress: S = S_pre + dpsi/dE for the law's strain-energy density psi (`material_laws`; the
+default is Münsch-Reinhardt, eq. 11: psi = 1/2 {E}.C.{E}, so S = S_pre + C {E11, E22, 2E12});
+internal virtual work t * S : dE over the reference area; optionally the tension-field
+modification of `wrinkling`. The strain is constant per element: one quadrature point is exact
+for P1.
 """
 import numpy as np
 import ufl
 from dolfinx import fem
 
 from .fem_component import FemComponent
-from . import munsch_reinhardt
+from . import material_laws, wrinkling
 
 
 def local_frame(mesh, direction):
@@ -53,32 +55,60 @@ def element_frames(X_cells, direction):
 
 
 class Membrane(FemComponent):
-    """Orthotropic membrane (net) on triangles.
+    """Plane-stress membrane (net) on triangles with a material law from `material_laws`.
 
     Parameters (SI): cells (nc, 3) global node ids; thickness t [m]; density rho [kg/m3];
-    Ex, Ey, G [Pa]; nu_xy [-] (and optionally nu_yx, then eq. 12 is checked);
-    poisson_convention "paper" or "reference" (see `munsch_reinhardt`); direction (3,): the
-    material x axis, projected on each element; prestress (S11, S22, S12) [Pa] in the material
-    frame (2nd Piola-Kirchhoff).
+    direction (3,): the material x axis (e1), projected on each element; prestress
+    (S11, S22, S12) [Pa] in the material frame (2nd Piola-Kirchhoff, added to the law's stress).
+
+    Law: by default the Muensch-Reinhardt orthotropic law from Ex, Ey, G [Pa], nu_xy [-] (and
+    optionally nu_yx, then eq. 12 is checked) and poisson_convention "paper" or "reference"
+    (see `munsch_reinhardt`), exactly as before. Or `law="name"` (a registered membrane law, or
+    a `MaterialLaw`) with `law_params={...}` (then Ex ... poisson_convention must not be given).
+    Every law goes through its strain energy psi(E) (or stress S(E)) written in UFL: the
+    stress is dpsi/dE (`ufl.diff`), the force the virtual work t S : dE (`ufl.derivative`).
+
+    wrinkling: False, or True for the tension-field modification of `wrinkling` (the minor
+    principal stress is never negative: a wire net carries no compression).
     """
     cell_name = "triangle"
     nodes_per_cell = 3
 
-    def __init__(self, cells, thickness, density, Ex, Ey, G, nu_xy, nu_yx=None,
-                 poisson_convention="paper", direction=(1.0, 0.0, 0.0), prestress=(0.0, 0.0, 0.0),
-                 name="membrane"):
+    def __init__(self, cells, thickness, density, Ex=None, Ey=None, G=None, nu_xy=None, nu_yx=None,
+                 poisson_convention=None, direction=(1.0, 0.0, 0.0), prestress=(0.0, 0.0, 0.0),
+                 name="membrane", law=None, law_params=None, wrinkling=False):
         super().__init__(cells, name)
         for key, val in (("thickness", thickness), ("density", density)):
             if not np.isfinite(val) or val <= 0:
                 raise ValueError(f"{name}: {key} = {val} must be > 0")
         self.thickness = float(thickness)
         self.density = float(density)
-        self.C = munsch_reinhardt.stiffness_matrix(Ex, Ey, G, nu_xy, nu_yx, poisson_convention)
+        mr = dict(Ex=Ex, Ey=Ey, G=G, nu_xy=nu_xy, nu_yx=nu_yx, poisson_convention=poisson_convention)
+        if law is None:
+            law = "munsch_reinhardt"
+            if law_params is not None:
+                raise ValueError(f"{name}: law_params given without a law name")
+            missing = [k for k in ("Ex", "Ey", "G", "nu_xy") if mr[k] is None]
+            if missing:
+                raise ValueError(f"{name}: the default (Muensch-Reinhardt) law needs {missing} "
+                                 "(or give law=... and law_params=...)")
+            law_params = {k: v for k, v in mr.items() if v is not None}
+        else:
+            given = [k for k, v in mr.items() if v is not None]
+            if given:
+                raise ValueError(f"{name}: {given} belong in law_params when a law is given")
+        self.law = material_laws.get(law, "membrane")
+        self.law_params = self.law.resolve(law_params)
+        if wrinkling not in (False, True):
+            raise ValueError(f"{name}: wrinkling must be True or False, got {wrinkling!r}")
+        self.wrinkling = bool(wrinkling)
+        # small-strain Voigt stiffness [Pa]: the stable step's material part
+        self.C = np.asarray(self.law.tangent0(self.law_params), dtype=float)
         self.direction = np.asarray(direction, dtype=float)
         if self.direction.shape != (3,) or np.linalg.norm(self.direction) == 0:
             raise ValueError(f"{name}: direction must be a non-zero 3-vector, got {direction}")
         self.prestress = np.asarray(prestress, dtype=float)
-        if self.prestress.shape != (3,):
+        if self.prestress.shape != (3,) or not np.all(np.isfinite(self.prestress)):
             raise ValueError(f"{name}: prestress must be (S11, S22, S12) [Pa]")
 
     def _check(self, X_cells):
@@ -100,20 +130,36 @@ class Membrane(FemComponent):
     def _forms(self, u, v):
         mesh = self.V.mesh
         self._dir = fem.Constant(mesh, self.direction)
-        self._Cc = fem.Constant(mesh, self.C)
         self._Spre = fem.Constant(mesh, self.prestress)
         self._t = fem.Constant(mesh, self.thickness)
+        self.law_constants = {k: fem.Constant(mesh, np.asarray(val, dtype=float))
+                              for k, val in self.law.constants(self.law_params).items()}
         e1, e2, P = local_frame(mesh, self._dir)
         eps = green_lagrange_voigt(u, e1, e2, P)
-        S = self._Spre + self._Cc * eps
-        psi = ufl.dot(self._Spre, eps) + 0.5 * ufl.dot(eps, self._Cc * eps)
+        epsv = ufl.variable(eps)
+        S_law, psi_law = self.law.stress_ufl(epsv, self.law_constants)
+        S = self._Spre + S_law
+        psi = None if psi_law is None else ufl.dot(self._Spre, epsv) + psi_law
+        if self.wrinkling:
+            tiny = 1e-14 * float(np.abs(self.C).max())
+            S, psi = wrinkling.tension_field(S, ufl.diff(S_law, epsv), psi, epsv, tiny)
         dx = ufl.dx(metadata={"quadrature_degree": 1})
         deps = ufl.derivative(eps, u, v)
         force = self._t * ufl.dot(S, deps) * dx
-        energy = self._t * psi * dx
+        self.has_energy = psi is not None
+        if psi is not None:
+            energy = self._t * psi * dx
+        else:   # no energy: a zero form (strain_energy reports NaN)
+            energy = fem.Constant(mesh, 0.0) * ufl.dx(domain=mesh)
         mass = self.density * self._t * ufl.dot(ufl.as_vector((1.0, 1.0, 1.0)), v) * dx
         self._stress_expr = S
+        self._force_ufl = force
         return force, energy, mass
+
+    def strain_energy(self):
+        """Stored strain energy [J] (NaN for a law given by a stress function only)."""
+        e = super().strain_energy()
+        return e if self.has_energy else float("nan")
 
     def stable_dt(self):
         """2/omega_max of the element eigenproblems (lumped mass), reference state [s].

@@ -123,7 +123,8 @@ class Structure:
         self._started = False
         self._v_prev_half = np.zeros_like(st.u)
         self.dissipated = 0.0
-        self.external_work = 0.0
+        self.external_work = 0.0       # work of the constant point loads [J]
+        self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
         self._a = np.zeros_like(st.u)
         self._vn = np.zeros_like(st.u)
         self.finalized = True
@@ -162,8 +163,7 @@ class Structure:
         """Advance one step of dt [s] (collective). Returns nothing; see `energies`."""
         st = self.state
         self.internal_force()
-        f_applied = self.f_load + st.f_ext
-        f = self.f_grav + f_applied - st.f_int
+        f = self.f_grav + self.f_load + st.f_ext - st.f_int
         a = self._a
         np.multiply(f, self.inv_m, out=a)
         al = self.damping
@@ -190,9 +190,12 @@ class Structure:
         # constant load. Summed, step n contributes f_n . (du_n-1 + du_n)/2; the value at t_n
         # takes back f_n . du_n / 2 (see `energies`).
         half_du = 0.5 * dt * (vprev + v)
-        self._work_inc = st.sum(float(np.dot(f_applied, half_du)))
-        self._work_tail = st.sum(float(np.dot(f_applied, v))) * 0.5 * dt
-        self.external_work += self._work_inc
+        inc = st.comm.allreduce(np.array([np.dot(self.f_load, half_du), np.dot(st.f_ext, half_du),
+                                          np.dot(self.f_load, v), np.dot(st.f_ext, v)]))
+        self._work_inc = inc[:2]
+        self._work_tail = inc[2:] * 0.5 * dt
+        self.external_work += inc[0]
+        self.interface_work += inc[1]
         if al > 0:
             fd = al * st.m * vn
             self._dissip_inc = st.sum(float(np.dot(fd, half_du)))
@@ -230,10 +233,12 @@ class Structure:
         grav = -st.sum(float(np.dot(self.f_grav, u_n)))
         dissip = self.dissipated - self._dissip_tail + sum(
             c.dissipated() for c in self.components if hasattr(c, "dissipated"))
-        work = self.external_work - self._work_tail
+        work = self.external_work - self._work_tail[0]
+        iwork = self.interface_work - self._work_tail[1]
         return dict(time=self.time - dt, kinetic=kinetic, strain=strain,
-                    gravity_potential=grav, dissipated=dissip, external_work=work,
-                    total=kinetic + strain + grav + dissip - work)
+                    gravity_potential=grav, dissipated=dissip, external_work=work + iwork,
+                    load_work=work, interface_work=iwork,
+                    total=kinetic + strain + grav + dissip - work - iwork)
 
     def kinetic_energy_half(self):
         st = self.state

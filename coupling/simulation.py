@@ -1,0 +1,325 @@
+"""A scene, built and run: the staggered DEM-FEM loop (paper section 2.3).
+
+Weak coupling, one pass per step, consistent staggering (n -> n+1):
+
+    1. structure: central-difference step t_n -> t_n+1 with the contact forces of t_n
+    2. interface: node positions/velocities of t_n+1 -> DEM triangles
+    3. DEM: rocks t_n -> t_n+1 (k sub-steps, nodes interpolated in time), contact forces of
+       t_n+1 (time-averaged over the sub-steps: the impulse is kept)
+    4. interface: forces ON the nodes (barycentric weights of the contact points) ->
+       the structure's external force for the next step
+
+The force a rock feels at a contact point and the forces given to the triangle's nodes are
+equal and opposite with the same moment (the DEM distributes by barycentric weights), so the
+pair conserves momentum to round-off. Only the components a scene declares are built; `dem`
+is imported only with rocks, dolfinx only with structural components.
+"""
+import math
+import os
+import sys
+import time
+
+import numpy as np
+
+from .scene import SceneError
+
+
+class RunStopped(RuntimeError):
+    """A blow-up or an energy-balance failure; the message says where and why."""
+
+
+class Simulation:
+    def __init__(self, scene, out=None, comm=None):
+        from .build_structure import load_mesh
+        self.scene = scene
+        self.out = out
+        if comm is None:
+            from mpi4py import MPI
+            comm = MPI.COMM_WORLD
+        self.comm = comm
+        self.rank = comm.rank
+        self.X, self.groups = load_mesh(scene)
+        self.structure = None
+        self.dem = None
+        self.interface = None
+        structural = scene["membrane"] or scene["truss"] or scene["sliding_cable"]
+        if structural:
+            from .build_structure import build_structure
+            self.structure, _ = build_structure(scene, self.X, self.groups, comm)
+            try:
+                self.structure.finalize()
+            except SceneError:
+                raise
+            except ValueError as e:
+                raise SceneError(f"{scene['_file']}: {e}") from None
+        if scene["rock"] or scene["wall"]:
+            if not scene["rock"]:
+                raise SceneError(f"{scene['_file']}: [[wall]]: walls without rocks do nothing")
+            from .build_dem import build_dem
+            self.dem = build_dem(scene, self.X, self.groups)
+        if self.dem is not None and self.structure is not None and scene["membrane"]:
+            self._add_net_to_dem()
+        self._choose_dt()
+
+    # -- set-up -----------------------------------------------------------------------
+    def _add_net_to_dem(self):
+        from dem.hertz_mindlin import ContactMaterial
+        from .interface import NetInterface
+        from .build_structure import group_cells
+        cells = np.vstack([group_cells(self.scene, self.groups, m["group"], "triangle", "[[membrane]]")
+                           for m in self.scene["membrane"]])
+        self.interface = NetInterface(self.structure, cells)
+        st = self.scene["structure"]
+        mat = ContactMaterial(young=st["contact_young"], poisson=st["contact_poisson"], name="net")
+        x, v = self.interface.pull()
+        self.net_set = self.dem.add_triangle_set(x.copy(), self.interface.triangles, mat, velocities=v.copy(),
+                                                 moving=True, name="net")
+
+    def _contact_node_dt(self):
+        """Stability of the contact spring between a sphere and the lightest net node:
+        omega^2 = k_max (1/m_rock + 1/m_node), k_max = 2 E* sqrt(R delta_max) at the largest
+        Hertz overlap for the current approach speed (the notes' bound with sum N_i^2 <= 1)."""
+        from dem.hertz_mindlin import effective_young, hertz_max_overlap
+        m_node = self.interface.min_free_node_mass()
+        if not math.isfinite(m_node):
+            return math.inf
+        net_mat = self.dem.triangle_sets[self.net_set].material
+        speed = self._impact_speed()
+        dt = math.inf
+        for cl, mat, name in self.dem.rocks:
+            Es = effective_young(mat, net_mat)
+            R = float(cl.radii.max())
+            d = hertz_max_overlap(R, Es, cl.mass, speed)
+            k = 2.0 * Es * math.sqrt(R * d)
+            dt = min(dt, 2.0 / math.sqrt(k * (1.0 / cl.mass + 1.0 / m_node)))
+        return dt
+
+    def _impact_speed(self):
+        w = self.dem.angular_velocities
+        return max([1.0] + [float(np.linalg.norm(self.dem.vel[i]) + np.linalg.norm(w[i]) * cl.bounding_radius)
+                            for i, (cl, _, _) in enumerate(self.dem.rocks)])
+
+    def _choose_dt(self):
+        sc = self.scene
+        t = sc["time"]
+        limits = {}
+        if self.structure is not None:
+            dt_s, per = self.structure.stable_dt()
+            limits.update({f"structure:{k}": v for k, v in per.items()})
+            limits["structure"] = dt_s
+        if self.interface is not None:
+            limits["contact-net node"] = self._contact_node_dt()
+        stable = min(limits.values()) if limits else math.inf
+        self.dem_dt_recommended = None
+        if self.dem is not None:
+            self.dem_dt_recommended, self.dem_reasons = self.dem.recommended_time_step(self._impact_speed())
+        if t["dt"] == "auto":
+            dt = t["safety"] * stable if math.isfinite(stable) else self.dem_dt_recommended
+        else:
+            dt = t["dt"]
+            if dt > stable and not t["force_dt"]:
+                worst = min(limits, key=limits.get)
+                raise SceneError(f"{sc['_file']}: time.dt: {dt:.4g} s is above the stable step {stable:.4g} s "
+                                 f"(set by {worst}); lower it, use \"auto\", or set time.force_dt = true")
+        if dt > t["end"]:
+            dt = t["end"]
+        self.dt = dt
+        self.stable_dt = stable
+        self.limits = limits
+        sub = sc["coupling"]["subcycles"]
+        if self.dem is None:
+            self.subcycles = 0
+        elif sub == "auto":
+            self.subcycles = max(1, int(math.ceil(dt / self.dem_dt_recommended * (1 - 1e-12))))
+        else:
+            if sub != int(sub) or sub < 1:
+                raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
+            self.subcycles = int(sub)
+        self.n_steps = int(math.ceil(t["end"] / dt - 1e-9))
+        if sc["coupling"]["scheme"] == "strong":
+            raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" is not implemented yet; use \"weak\"")
+
+    # -- report -----------------------------------------------------------------------
+    def describe(self):
+        """Components, counts, stable steps and the chosen dt (for `rockfall check`)."""
+        d = {"scene": self.scene["scene"]["name"], "ranks": self.comm.size, "components": []}
+        if self.X is not None:
+            d["nodes"] = int(len(self.X))
+        if self.structure is not None:
+            for c in self.structure.components:
+                kind = type(c).__name__
+                count = len(c.cells) if hasattr(c, "cells") else len(c.path)
+                unit = {"Membrane": "triangles", "Truss": "elements"}.get(kind, "path nodes")
+                d["components"].append({"name": c.name, "kind": kind, unit: int(count),
+                                        "stable_dt": self.limits.get(f"structure:{c.name}")})
+            d["structure_mass_kg"] = self.structure.total_mass()
+        if self.dem is not None:
+            for cl, mat, name in self.dem.rocks:
+                d["components"].append({"name": name, "kind": "Rock", "spheres": int(cl.n_spheres),
+                                        "mass_kg": cl.mass, "young": mat.young})
+            for p in self.dem.planes:
+                d["components"].append({"name": p.name, "kind": "Plane"})
+            for ts in self.dem.triangle_sets:
+                d["components"].append({"name": ts.name, "kind": "TriangleSet", "triangles": int(len(ts.triangles))})
+            d["dem_dt_recommended"] = self.dem_dt_recommended
+            d["subcycles"] = self.subcycles
+        d["stable_dt"] = self.stable_dt if math.isfinite(self.stable_dt) else None
+        d["limits"] = self.limits
+        d["dt"] = self.dt
+        d["steps"] = self.n_steps
+        return d
+
+    # -- energy ---------------------------------------------------------------------------
+    def _energy_row(self, e_struct, dem_energy):
+        k_r = dem_energy["kinetic"] if dem_energy else 0.0
+        k_s = e_struct["kinetic"] if e_struct else 0.0
+        strain = (e_struct["strain"] if e_struct else 0.0) + (dem_energy["elastic"] if dem_energy else 0.0)
+        grav = (e_struct["gravity_potential"] if e_struct else 0.0) + (dem_energy["potential"] if dem_energy else 0.0)
+        diss = (e_struct["dissipated"] if e_struct else 0.0) + (dem_energy["dissipated"] if dem_energy else 0.0)
+        work = e_struct["load_work"] if e_struct else 0.0
+        # the contact work between rocks and net is internal to the coupled system: the DEM's
+        # work_on_triangles is not counted, the net's gain shows in its kinetic/strain energy
+        total = k_r + k_s + strain + grav + diss - work
+        return [k_r, k_s, strain, grav, diss, work], total
+
+    # -- run ----------------------------------------------------------------------------
+    def run(self, progress=None):
+        """Run to time.end; writes outputs in self.out; returns the summary dict."""
+        from .outputs import RunOutputs
+        sc = self.scene
+        s, dem, itf = self.structure, self.dem, self.interface
+        dt, nsub = self.dt, self.subcycles
+        every = max(1, int(round(sc["output"]["interval"] / dt)))
+        force_cols = []
+        if s is not None:
+            force_cols = [c.name for c in s.components if hasattr(c, "axial_force") or hasattr(c, "max_axial_force")]
+        out = RunOutputs(self.out, force_cols, self.rank)
+        xdmf = None
+        if s is not None and sc["output"]["xdmf"] and any(hasattr(c, "mesh") for c in s.components):
+            from structure_fenicsx.output import XdmfWriter
+            xdmf = XdmfWriter(s, os.path.join(self.out, "structure.xdmf"))
+        if progress is None:
+            progress = sc["output"]["progress"] and sys.stderr.isatty() and self.rank == 0
+        bar = None
+        if progress:
+            from tqdm import tqdm
+            bar = tqdm(total=self.n_steps, unit="step", dynamic_ncols=True, file=sys.stderr)
+        peak = {c: 0.0 for c in force_cols}
+        max_u = 0.0
+        max_err = 0.0
+        e0 = None
+        scale = 0.0
+        stop = None
+        t0 = time.perf_counter()
+        dem_e = dem.energy_balance() if dem is not None else None
+        x_old = v_old = None
+        if itf is not None:
+            x_old, v_old = itf.pull()
+            x_old, v_old = x_old.copy(), v_old.copy()
+        f_avg = np.zeros((len(itf.nodes), 3)) if itf is not None else None
+        step = 0
+        try:
+            for step in range(self.n_steps):
+                t_n = step * dt
+                write = step % every == 0
+                if write and dem is not None:
+                    self._write_rocks(out, t_n)
+                if s is not None:
+                    s.step(dt)
+                e_s = s.energies() if (s is not None and write) else None
+                if write:
+                    cols, total = self._energy_row(e_s, dem_e)
+                    if e0 is None:
+                        e0 = total
+                    # relative to the energy in motion: kinetic + strain + dissipated + load work
+                    scale = max(scale, cols[0] + cols[1] + abs(cols[2]) + abs(cols[4]) + abs(cols[5]))
+                    err = (total - e0) / max(scale, 1e-30)
+                    max_err = max(max_err, abs(err))
+                    out.energy.row([t_n] + cols + [err])
+                    if s is not None:
+                        U = s.displacement()
+                        if not np.isfinite(U).all():
+                            bad = int(np.nonzero(~np.isfinite(U).all(axis=1))[0][0])
+                            raise RunStopped(f"blow-up at step {step} (t = {t_n:.6g} s): structure node {bad} "
+                                             f"has a non-finite displacement (is dt = {dt:.3g} s too large?)")
+                        max_u = max(max_u, float(np.linalg.norm(U, axis=1).max()))
+                        row = []
+                        for c in s.components:
+                            if c.name in peak:
+                                f = float(np.max(c.axial_force())) if hasattr(c, "axial_force") else c.max_axial_force()
+                                peak[c.name] = max(peak[c.name], f)
+                                row.append(f)
+                        if force_cols:
+                            out.forces.row([t_n] + row)
+                        if xdmf is not None:
+                            xdmf.write(t_n)
+                if dem is not None:
+                    self._dem_advance(x_old, v_old, f_avg, dt, nsub)
+                    dem_e = dem.energy_balance() if (step + 1) % every == 0 else dem_e
+                    if write and not np.isfinite(dem.pos).all():
+                        raise RunStopped(f"blow-up at step {step} (t = {t_n:.6g} s): a rock position is not finite")
+                if bar is not None and step % 50 == 49:
+                    bar.update(50)
+                    bar.set_postfix_str(f"t={t_n + dt:.4f}s")
+        except RunStopped as e:
+            stop = str(e)
+        finally:
+            if bar is not None:
+                bar.close()
+        wall = time.perf_counter() - t0
+        t_end = (step + 1) * dt if stop is None else step * dt
+        if stop is None:
+            if dem is not None:
+                self._write_rocks(out, t_end)
+        summary = {"scene": sc["scene"]["name"], "wall_time_s": wall, "steps": step + 1 if stop is None else step,
+                   "simulated_s": t_end, "dt": dt, "stable_dt": self.stable_dt if math.isfinite(self.stable_dt) else None,
+                   "subcycles": nsub, "ranks": self.comm.size, "max_energy_balance_error": max_err,
+                   "final_positions": {}, "max_net_displacement": max_u, "peak_forces": peak,
+                   "stopped": stop}
+        if dem is not None:
+            for i, (_, _, name) in enumerate(dem.rocks):
+                summary["final_positions"][name] = dem.pos[i].tolist()
+        out.write_summary(summary)
+        out.close()
+        if xdmf is not None:
+            xdmf.close()
+        if sc["output"]["plots"] and self.rank == 0:
+            from .plots import make_plots
+            make_plots(self.out, sc["gravity"]["vector"])
+        if stop is not None:
+            raise RunStopped(stop)
+        return summary
+
+    def _dem_advance(self, x_old, v_old, f_avg, dt, nsub):
+        """DEM from t_n to t_n+1 in nsub sub-steps; the net nodes move linearly in time."""
+        dem, itf = self.dem, self.interface
+        if itf is None:
+            for _ in range(nsub):
+                dem.step(dt / nsub)
+            return
+        x_new, v_new = itf.pull()
+        f_avg[:] = 0.0
+        h = dt / nsub
+        for k in range(1, nsub + 1):
+            a = k / nsub
+            xk = x_new if k == nsub else (1 - a) * x_old + a * x_new
+            dem.set_triangle_nodes(np.ascontiguousarray(xk), np.ascontiguousarray(v_new), self.net_set)
+            dem.step(h)
+            f_avg += dem.triangle_node_forces(self.net_set)
+        if nsub > 1:
+            f_avg /= nsub
+        itf.push(f_avg)
+        x_old[:] = x_new
+        v_old[:] = v_new
+
+    def _write_rocks(self, out, t):
+        dem = self.dem
+        w = dem.angular_velocities
+        for i, (_, _, name) in enumerate(dem.rocks):
+            out.rocks.row([t, name] + dem.pos[i].tolist() + dem.vel[i].tolist() + w[i].tolist())
+
+    def destroy(self):
+        if self.interface is not None:
+            self.interface.destroy()
+        if self.structure is not None:
+            self.structure.destroy()
