@@ -1,0 +1,171 @@
+"""DEM step cost: a 100-sphere cluster (meshes/clusters/t092.csv) on a 20 000-triangle moving
+surface (10 m x 10 m, 100 x 100 squares, nodes waving vertically), two cases:
+
+- resting: the rock sits on the surface (about 20 touching spheres);
+- impact: the rock hits at the paper's T092 velocity (v_z = 10.01, v_y = -12.08 m/s,
+  omega = 22 rad/s) with the paper's DEM set B (E_DE = 2e6 Pa, e = 0.6, mu = 0.4).
+
+Timed per step: set_triangle_nodes + step (Verlet-list check / rebuild, narrow phase, forces,
+node-force gathering) + triangle_node_forces; the structure's own node update is not timed.
+dt = 5e-5 s (paper).  JIT compile time is measured apart (first calls in a fresh process; with a
+warm numba cache it is the cache load time).  Prints medians over repeats and, as its last line,
+one JSON object.
+
+Run: .venv/bin/python benchmarks/dem_step.py
+"""
+import json
+import math
+import os
+import statistics
+import sys
+import time
+
+import numpy as np
+
+HERE = os.path.dirname(os.path.abspath(__file__))
+sys.path.insert(0, os.path.join(HERE, ".."))
+
+T0 = time.perf_counter()
+from dem.cluster import Cluster                    # noqa: E402
+from dem.hertz_mindlin import ContactMaterial      # noqa: E402
+from dem.system import DemSystem                   # noqa: E402
+
+DT = 5e-5
+N_SQ = 100          # 100 x 100 squares -> 20 000 triangles
+SIZE = 10.0
+
+
+def surface():
+    k = np.linspace(-SIZE / 2, SIZE / 2, N_SQ + 1)
+    X, Z = np.meshgrid(k, k, indexing="ij")
+    nodes = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
+    m = N_SQ + 1
+    i, j = np.meshgrid(np.arange(N_SQ), np.arange(N_SQ), indexing="ij")
+    a = (i * m + j).ravel()
+    b, c, d = a + m, a + m + 1, a + 1
+    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    return nodes, tris
+
+
+def build(case):
+    cl = Cluster.from_file(os.path.join(HERE, "..", "meshes", "clusters", "t092.csv"))
+    rock = ContactMaterial(2e6, 0.25, friction=0.4, restitution=0.6, name="T092")
+    net = ContactMaterial(2e6, 0.25, name="surface")
+    nodes, tris = surface()
+    s = DemSystem()
+    half = cl.positions[:, 1].min() - cl.radii.max()      # lowest sphere below the centre
+    rmin = -half
+    if case == "resting":
+        s.add_rock(cl, rock, position=(0.0, rmin - 0.004, 0.0), orientation=(1, 0, 0, 0))
+    else:
+        s.add_rock(cl, rock, position=(0.0, rmin + 0.01, -0.2), velocity=(0, -12.08, 10.01),
+                   angular_velocity=(22.0, 0, 0), orientation=(1, 0, 0, 0))
+    vel = np.zeros_like(nodes)
+    s.add_triangle_set(nodes, tris, net, velocities=vel)
+    return s, nodes.copy(), vel
+
+
+def run(case, steps, repeats):
+    """Median us/step over repeats; each impact repeat restarts from first contact so every
+    timed step is in the contact phase."""
+    per_step = []
+    contacts = []
+    rebuilds = 0
+    s = None
+    for rep in range(repeats + 1):
+        if s is None or case == "impact":
+            s, x, v = build(case)
+            t = 0.0
+            phase = 0.7 * x[:, 0]
+        w = 2 * math.pi * 2.0                              # 2 Hz, 2 cm waving surface
+        r0 = s.triangle_sets[0].n_rebuilds
+        acc = 0.0
+        for k in range(steps):
+            t += DT
+            # the structure's update (not timed): nodes move vertically
+            x[:, 1] = 0.02 * np.sin(w * t + phase)
+            v[:, 1] = 0.02 * w * np.cos(w * t + phase)
+            t0 = time.perf_counter()
+            s.set_triangle_nodes(x, v)
+            s.step(DT)
+            f = s.triangle_node_forces()
+            acc += time.perf_counter() - t0
+            if rep > 0:
+                contacts.append(s.triangle_sets[0].n_contacts)
+        if rep > 0:                                        # the first repeat is warm-up
+            per_step.append(acc / steps * 1e6)
+            rebuilds += s.triangle_sets[0].n_rebuilds - r0
+    ts = s.triangle_sets[0]
+    return {"us": statistics.median(per_step), "all": per_step,
+            "contacts": float(np.mean(contacts)), "max_contacts": int(max(contacts)),
+            "rebuilds": rebuilds, "steps": steps * repeats,
+            "pairs": int(ts._pairs[1].shape[0]), "rock_y": float(s.pos[0, 1]),
+            "node_force_sum": float(np.abs(f).sum())}
+
+
+def jit_time():
+    """Seconds for the first step of both cases in a fresh process with an empty numba cache
+    (the real compile time a fresh clone pays once)."""
+    import subprocess
+    import tempfile
+    code = ("import time, sys; sys.path.insert(0, %r); t0 = time.perf_counter(); "
+            "import dem_step as b\n"
+            "for c in ('resting', 'impact'):\n"
+            "    s, x, v = b.build(c); s.set_triangle_nodes(x, v); s.step(b.DT); "
+            "s.triangle_node_forces()\n"
+            "print(time.perf_counter() - t0)") % HERE
+    with tempfile.TemporaryDirectory() as tmp:
+        env = dict(os.environ, NUMBA_CACHE_DIR=tmp)
+        out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True,
+                             text=True, check=True)
+    return float(out.stdout.strip().splitlines()[-1])
+
+
+def machine():
+    """Cores and CPU model (the shared helper benchmarks/_machine.py if present)."""
+    sys.path.insert(0, HERE)
+    try:
+        from _machine import machine as shared
+        return shared()
+    except ImportError:
+        model = "unknown"
+        try:
+            with open("/proc/cpuinfo") as fh:
+                for line in fh:
+                    if line.startswith("model name"):
+                        model = line.split(":", 1)[1].strip()
+                        break
+        except OSError:
+            pass
+        return {"cores": os.cpu_count(), "cpu": model}
+
+
+def main():
+    jit_s = jit_time()
+    # warm this process (numba cache now populated by the usual __pycache__ or compiled here)
+    t0 = time.perf_counter()
+    for case in ("resting", "impact"):
+        s, x, v = build(case)
+        s.set_triangle_nodes(x, v)
+        s.step(DT)
+    warm = time.perf_counter() - t0
+    print(f"JIT compile (fresh cache, separate process) {jit_s:.1f} s; "
+          f"first steps here {warm:.2f} s")
+    res = {}
+    for case, steps in (("resting", 2000), ("impact", 1500)):
+        r = run(case, steps, repeats=5)
+        res[case] = r
+        print(f"{case:8s}: {r['us']:7.1f} us/step (median of {len(r['all'])} repeats: "
+              + ", ".join(f"{u:.1f}" for u in r["all"]) + f"); mean contacts {r['contacts']:.1f}"
+              f" (max {r['max_contacts']}), pair-list rebuilds {r['rebuilds']} in "
+              f"{r['steps']} steps, pairs {r['pairs']}")
+    out = {"dem_step_us": round(max(res["resting"]["us"], res["impact"]["us"]), 2),
+           "dem_step_resting_us": round(res["resting"]["us"], 2),
+           "dem_step_impact_us": round(res["impact"]["us"], 2),
+           "jit_s": round(jit_s, 2), "spheres": 100, "triangles": 2 * N_SQ * N_SQ,
+           "nodes": (N_SQ + 1) ** 2, "dt": DT, "machine": machine(), "ranks": 1}
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

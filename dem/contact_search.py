@@ -1,0 +1,267 @@
+"""Broad phase: uniform cell grids and Verlet (skin) pair lists.
+
+Sphere-triangle: a pair list of all (sphere, triangle) pairs closer than r + skin is built by
+binning the SPHERES in a uniform grid (cell >= 2 (r_max + skin)) and querying the bounding box
+of each triangle that has a node near the spheres (node -> triangle adjacency, see
+build_sphere_triangle_pairs).  The list stays valid while (largest sphere displacement) + (largest node
+displacement) since the build is below the skin, because the distance between a sphere centre
+and any point of a triangle changes by at most that sum; the per-step check costs one pass over
+the nodes and the spheres (streaming, no gathers) and the narrow phase only touches the listed
+pairs.  So a step costs O(spheres + nodes) for the check and O(pairs) for contacts, and a
+rebuild O(spheres + nodes + triangles near the spheres).
+
+Sphere-sphere (different rocks): a fresh cell list every step over all spheres, searched over
+the 27 neighbouring cells (cell >= the largest sphere diameter).
+"""
+import math
+
+import numba
+import numpy as np
+
+from .triangle_geometry import point_triangle_distance2
+
+
+@numba.njit(cache=True)
+def _grid(sph_x, sph_r, pad):
+    """Bin spheres in a uniform grid. Returns (lo (3,), h, n (3,), cell_start, cell_items)."""
+    ns = sph_x.shape[0]
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = 1e300
+        hi[a] = -1e300
+    rmax = 0.0
+    for s in range(ns):
+        rmax = max(rmax, sph_r[s])
+        for a in range(3):
+            lo[a] = min(lo[a], sph_x[s, a])
+            hi[a] = max(hi[a], sph_x[s, a])
+    h = 2.0 * (rmax + pad)
+    ext = max(hi[0] - lo[0], max(hi[1] - lo[1], hi[2] - lo[2]))
+    # cap the cell count so a widely spread set of rocks does not allocate a huge grid
+    h = max(h, ext / 64.0)
+    n = np.empty(3, dtype=np.int64)
+    for a in range(3):
+        n[a] = int((hi[a] - lo[a]) / h) + 1
+    ncell = n[0] * n[1] * n[2]
+    cell_of = np.empty(ns, dtype=np.int64)
+    cell_start = np.zeros(ncell + 1, dtype=np.int64)
+    for s in range(ns):
+        i = min(int((sph_x[s, 0] - lo[0]) / h), n[0] - 1)
+        j = min(int((sph_x[s, 1] - lo[1]) / h), n[1] - 1)
+        k = min(int((sph_x[s, 2] - lo[2]) / h), n[2] - 1)
+        c = (i * n[1] + j) * n[2] + k
+        cell_of[s] = c
+        cell_start[c + 1] += 1
+    for c in range(ncell):
+        cell_start[c + 1] += cell_start[c]
+    fill = cell_start[:-1].copy()
+    items = np.empty(ns, dtype=np.int64)
+    for s in range(ns):
+        c = cell_of[s]
+        items[fill[c]] = s
+        fill[c] += 1
+    return lo, h, n, cell_start, items, rmax
+
+
+@numba.njit(cache=True)
+def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, nt_tri, stamp,
+                                stamp_value):
+    """All (sphere, triangle) pairs with distance < r + skin (m).
+
+    Only triangles touching a node near the spheres are examined, found through the node ->
+    triangle adjacency nt_off/nt_tri, so the cost is one streaming pass over the nodes plus the
+    nearby triangles, not a pass over all triangles.  Exactness: a triangle that reaches the
+    spheres' box (grown by r_max + skin) has all its nodes within its diameter of that box, and
+    its diameter is at most edge0 + 2 max|X - X0| (edge0: longest edge in the reference
+    configuration X0); so it has a node in the box grown by that bound.
+    stamp (n_tri,) int64 scratch with values < stamp_value (marks visited triangles).
+
+    Returns (pair_off (n_s+1,), pair_tri (n_pairs,)): the triangles of sphere s are
+    pair_tri[pair_off[s]:pair_off[s+1]], in increasing triangle order."""
+    ns = sph_x.shape[0]
+    lo, h, n, cell_start, items, rmax = _grid(sph_x, sph_r, skin)
+    reach = rmax + skin
+    d0 = 0.0
+    for i in range(X.shape[0]):
+        d = (X[i, 0] - X0[i, 0]) ** 2 + (X[i, 1] - X0[i, 1]) ** 2 + (X[i, 2] - X0[i, 2]) ** 2
+        if d > d0:
+            d0 = d
+    grow = reach + edge0 + 2.0 * math.sqrt(d0)
+    glo = np.empty(3)
+    ghi = np.empty(3)
+    for a in range(3):
+        glo[a] = lo[a] - grow
+        ghi[a] = lo[a] + n[a] * h + grow
+    cap = 1024
+    ps = np.empty(cap, dtype=np.int64)
+    pt = np.empty(cap, dtype=np.int64)
+    m = 0
+    tlo = np.empty(3)
+    thi = np.empty(3)
+    for node in range(X.shape[0]):
+        if X[node, 0] < glo[0] or X[node, 0] > ghi[0] or X[node, 1] < glo[1] or \
+                X[node, 1] > ghi[1] or X[node, 2] < glo[2] or X[node, 2] > ghi[2]:
+            continue
+        for q0 in range(nt_off[node], nt_off[node + 1]):
+            t = nt_tri[q0]
+            if stamp[t] == stamp_value:
+                continue
+            stamp[t] = stamp_value
+            n0 = tris[t, 0]
+            n1 = tris[t, 1]
+            n2 = tris[t, 2]
+            miss = False
+            for a in range(3):
+                tlo[a] = min(X[n0, a], min(X[n1, a], X[n2, a]))
+                thi[a] = max(X[n0, a], max(X[n1, a], X[n2, a]))
+                if tlo[a] > lo[a] + n[a] * h + reach or thi[a] < lo[a] - reach:
+                    miss = True
+            if miss:
+                continue
+            i0 = max(int((tlo[0] - reach - lo[0]) / h), 0)
+            i1 = min(int((thi[0] + reach - lo[0]) / h), n[0] - 1)
+            j0 = max(int((tlo[1] - reach - lo[1]) / h), 0)
+            j1 = min(int((thi[1] + reach - lo[1]) / h), n[1] - 1)
+            k0 = max(int((tlo[2] - reach - lo[2]) / h), 0)
+            k1 = min(int((thi[2] + reach - lo[2]) / h), n[2] - 1)
+            for i in range(i0, i1 + 1):
+                for j in range(j0, j1 + 1):
+                    for k in range(k0, k1 + 1):
+                        c = (i * n[1] + j) * n[2] + k
+                        for q in range(cell_start[c], cell_start[c + 1]):
+                            s = items[q]
+                            lim = sph_r[s] + skin
+                            px = sph_x[s, 0]
+                            py = sph_x[s, 1]
+                            pz = sph_x[s, 2]
+                            if px < tlo[0] - lim or px > thi[0] + lim or py < tlo[1] - lim or \
+                                    py > thi[1] + lim or pz < tlo[2] - lim or pz > thi[2] + lim:
+                                continue
+                            if point_triangle_distance2(px, py, pz, X, n0, n1, n2) < lim * lim:
+                                if m == cap:
+                                    cap *= 2
+                                    ps2 = np.empty(cap, dtype=np.int64)
+                                    pt2 = np.empty(cap, dtype=np.int64)
+                                    ps2[:m] = ps[:m]
+                                    pt2[:m] = pt[:m]
+                                    ps = ps2
+                                    pt = pt2
+                                ps[m] = s
+                                pt[m] = t
+                                m += 1
+    # counting sort by sphere (stable: triangles stay in increasing order)
+    off = np.zeros(ns + 1, dtype=np.int64)
+    for p in range(m):
+        off[ps[p] + 1] += 1
+    for s in range(ns):
+        off[s + 1] += off[s]
+    fill = off[:-1].copy()
+    out = np.empty(m, dtype=np.int64)
+    for p in range(m):
+        s = ps[p]
+        out[fill[s]] = pt[p]
+        fill[s] += 1
+    _sort_slices(off, out)
+    return off, out
+
+
+@numba.njit(cache=True)
+def _sort_slices(off, vals):
+    """Sort vals[off[s]:off[s+1]] in place for every s (insertion sort: short slices)."""
+    for s in range(off.shape[0] - 1):
+        for a in range(off[s] + 1, off[s + 1]):
+            v = vals[a]
+            b = a - 1
+            while b >= off[s] and vals[b] > v:
+                vals[b + 1] = vals[b]
+                b -= 1
+            vals[b + 1] = v
+
+
+def node_triangle_adjacency(tris, n_nodes):
+    """CSR node -> triangles: (off (n_nodes+1,), tri ids) (NumPy, built once)."""
+    flat = tris.reshape(-1)
+    order = np.argsort(flat, kind="stable")
+    off = np.zeros(n_nodes + 1, dtype=np.int64)
+    np.add.at(off, flat + 1, 1)
+    return np.cumsum(off), (order // 3).astype(np.int64)
+
+
+@numba.njit(cache=True, fastmath=True)
+def any_moved(X, Xref, lim2):
+    """True if any row of X is at squared distance >= lim2 (m^2) from Xref.
+    Branch-free count so the loop vectorises (one streaming pass over the nodes)."""
+    x = X.reshape(-1)
+    y = Xref.reshape(-1)
+    cnt = 0
+    for i in range(X.shape[0]):
+        d = (x[3 * i] - y[3 * i]) ** 2 + (x[3 * i + 1] - y[3 * i + 1]) ** 2 + \
+            (x[3 * i + 2] - y[3 * i + 2]) ** 2
+        cnt += d >= lim2
+    return cnt > 0
+
+
+@numba.njit(cache=True)
+def max_displacement2(X, Xref):
+    """Largest squared displacement (m^2) of the rows of X from Xref."""
+    best = 0.0
+    for i in range(X.shape[0]):
+        d = (X[i, 0] - Xref[i, 0]) ** 2 + (X[i, 1] - Xref[i, 1]) ** 2 + \
+            (X[i, 2] - Xref[i, 2]) ** 2
+        if d > best:
+            best = d
+    return best
+
+
+@numba.njit(cache=True)
+def find_sphere_pairs(sph_x, sph_r, sph_rock):
+    """Touching sphere pairs (i < j) of different rocks, from a fresh cell list.
+
+    Returns (off (n_s+1,), partner (n_pairs,)): the partners j > i of sphere i are
+    partner[off[i]:off[i+1]], in increasing order."""
+    ns = sph_x.shape[0]
+    lo, h, n, cell_start, items, rmax = _grid(sph_x, sph_r, 0.0)
+    cap = 256
+    pj = np.empty(cap, dtype=np.int64)
+    pi = np.empty(cap, dtype=np.int64)
+    m = 0
+    for s in range(ns):
+        ci = min(int((sph_x[s, 0] - lo[0]) / h), n[0] - 1)
+        cj = min(int((sph_x[s, 1] - lo[1]) / h), n[1] - 1)
+        ck = min(int((sph_x[s, 2] - lo[2]) / h), n[2] - 1)
+        for i in range(max(ci - 1, 0), min(ci + 2, n[0])):
+            for j in range(max(cj - 1, 0), min(cj + 2, n[1])):
+                for k in range(max(ck - 1, 0), min(ck + 2, n[2])):
+                    c = (i * n[1] + j) * n[2] + k
+                    for q in range(cell_start[c], cell_start[c + 1]):
+                        t = items[q]
+                        if t <= s or sph_rock[t] == sph_rock[s]:
+                            continue
+                        rr = sph_r[s] + sph_r[t]
+                        d2 = (sph_x[s, 0] - sph_x[t, 0]) ** 2 + \
+                            (sph_x[s, 1] - sph_x[t, 1]) ** 2 + (sph_x[s, 2] - sph_x[t, 2]) ** 2
+                        if d2 < rr * rr:
+                            if m == cap:
+                                cap *= 2
+                                a2 = np.empty(cap, dtype=np.int64)
+                                b2 = np.empty(cap, dtype=np.int64)
+                                a2[:m] = pi[:m]
+                                b2[:m] = pj[:m]
+                                pi = a2
+                                pj = b2
+                            pi[m] = s
+                            pj[m] = t
+                            m += 1
+    off = np.zeros(ns + 1, dtype=np.int64)
+    for p in range(m):
+        off[pi[p] + 1] += 1
+    for s in range(ns):
+        off[s + 1] += off[s]
+    out = np.empty(m, dtype=np.int64)
+    fill = off[:-1].copy()
+    for p in range(m):
+        out[fill[pi[p]]] = pj[p]
+        fill[pi[p]] += 1
+    _sort_slices(off, out)     # deterministic order for the history lookups
+    return off, out

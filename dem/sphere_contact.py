@@ -1,0 +1,117 @@
+"""Sphere-sphere contacts between spheres of DIFFERENT rocks (spheres of one rock are rigidly
+glued and never interact).
+
+Pairs come from a fresh cell list each step (dem.contact_search.find_sphere_pairs), called only
+when two rocks' bounding spheres overlap.  Normal n from sphere j to sphere i; contact point
+P = x_i - (r_i - delta/2) n, the same point for both, so the pair's forces and moments cancel.
+Hertz-Mindlin with R* = r_i r_j/(r_i + r_j), m* = m_I m_J/(m_I + m_J) (rock masses), E*, G*,
+gamma, mu from the two rocks' materials.  History keyed by (i, j), i < j, in per-sphere slices.
+"""
+import math
+
+import numba
+
+from .hertz_mindlin import hm_force
+
+
+@numba.njit(cache=True)
+def sphere_contacts(dt, off, partner, sph_x, sph_r, sph_rock, pos, vel, omega, mass, par,
+                    force, torque, h_off, h_j, h_xi, nh_off, nh_j, nh_xi, acc):
+    """Forces of all touching sphere pairs (i < j) listed in off/partner.
+
+    par (n_rocks, n_rocks, 4): E*, G*, gamma, mu of each rock pair.  Old history
+    h_off (n_s+1), h_j partner ids, h_xi springs; new history written to nh_*.
+    acc (3,): += normal dissipation, += friction dissipation, = elastic energy (J).
+    Returns (n_contacts, largest approach speed of new contacts (m/s))."""
+    nc = 0
+    max_rate = 0.0
+    e_el = 0.0
+    nh_off[0] = 0
+    for i in range(sph_x.shape[0]):
+        I = sph_rock[i]
+        for q in range(off[i], off[i + 1]):
+            j = partner[q]
+            J = sph_rock[j]
+            dx = sph_x[i, 0] - sph_x[j, 0]
+            dy = sph_x[i, 1] - sph_x[j, 1]
+            dz = sph_x[i, 2] - sph_x[j, 2]
+            dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if dist <= 0.0:
+                continue
+            nx = dx / dist
+            ny = dy / dist
+            nz = dz / dist
+            ri = sph_r[i]
+            rj = sph_r[j]
+            delta = ri + rj - dist
+            a = ri - 0.5 * delta
+            Px = sph_x[i, 0] - a * nx
+            Py = sph_x[i, 1] - a * ny
+            Pz = sph_x[i, 2] - a * nz
+            ax = Px - pos[I, 0]; ay = Py - pos[I, 1]; az = Pz - pos[I, 2]
+            bx = Px - pos[J, 0]; by = Py - pos[J, 1]; bz = Pz - pos[J, 2]
+            vx = vel[I, 0] + omega[I, 1] * az - omega[I, 2] * ay \
+                - (vel[J, 0] + omega[J, 1] * bz - omega[J, 2] * by)
+            vy = vel[I, 1] + omega[I, 2] * ax - omega[I, 0] * az \
+                - (vel[J, 1] + omega[J, 2] * bx - omega[J, 0] * bz)
+            vz = vel[I, 2] + omega[I, 0] * ay - omega[I, 1] * ax \
+                - (vel[J, 2] + omega[J, 0] * by - omega[J, 1] * bx)
+            vn = vx * nx + vy * ny + vz * nz
+            found = False
+            for o in range(h_off[i], h_off[i + 1]):
+                if h_j[o] == j:
+                    nh_xi[nc, 0] = h_xi[o, 0]
+                    nh_xi[nc, 1] = h_xi[o, 1]
+                    nh_xi[nc, 2] = h_xi[o, 2]
+                    nh_xi[nc, 3] = h_xi[o, 3]
+                    found = True
+                    break
+            if not found:
+                nh_xi[nc, 0] = 0.0
+                nh_xi[nc, 1] = 0.0
+                nh_xi[nc, 2] = 0.0
+                nh_xi[nc, 3] = 0.0
+                if -vn > max_rate:
+                    max_rate = -vn
+            Rs = ri * rj / (ri + rj)
+            ms = mass[I] * mass[J] / (mass[I] + mass[J])
+            fn, f0, f1, f2, d_n, d_t, el = hm_force(
+                delta, -vn, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz, nh_xi[nc],
+                Rs, par[I, J, 0], par[I, J, 1], ms, par[I, J, 2], par[I, J, 3], dt)
+            acc[0] += d_n
+            acc[1] += d_t
+            e_el += el
+            Fx = fn * nx + f0
+            Fy = fn * ny + f1
+            Fz = fn * nz + f2
+            force[I, 0] += Fx
+            force[I, 1] += Fy
+            force[I, 2] += Fz
+            force[J, 0] -= Fx
+            force[J, 1] -= Fy
+            force[J, 2] -= Fz
+            torque[I, 0] += ay * Fz - az * Fy
+            torque[I, 1] += az * Fx - ax * Fz
+            torque[I, 2] += ax * Fy - ay * Fx
+            torque[J, 0] -= by * Fz - bz * Fy
+            torque[J, 1] -= bz * Fx - bx * Fz
+            torque[J, 2] -= bx * Fy - by * Fx
+            nh_j[nc] = j
+            nc += 1
+        nh_off[i + 1] = nc
+    acc[2] = e_el
+    return nc, max_rate
+
+
+@numba.njit(cache=True)
+def rocks_may_touch(pos, bound_r):
+    """True if the bounding spheres (radius bound_r (n,), m) of any two rocks overlap."""
+    n = pos.shape[0]
+    for i in range(n):
+        for j in range(i + 1, n):
+            d2 = (pos[i, 0] - pos[j, 0]) ** 2 + (pos[i, 1] - pos[j, 1]) ** 2 + \
+                (pos[i, 2] - pos[j, 2]) ** 2
+            rr = bound_r[i] + bound_r[j]
+            if d2 < rr * rr:
+                return True
+    return False

@@ -1,0 +1,399 @@
+"""The DEM system: rocks (rigid sphere clusters), planes, triangle sets, and the time step.
+
+Coupling protocol (staggered, one DEM step per call; t_n -> t_{n+1}):
+
+    system.set_triangle_nodes(x, v)        # net nodes at t_{n+1} (m, m/s), shape (n_nodes, 3)
+    system.step(dt)                        # rocks to t_{n+1}; contact forces at t_{n+1}
+    f = system.triangle_node_forces()      # (n_nodes, 3) N, force ON the nodes at t_{n+1}
+
+Inside `step`: half kick of the rocks with the forces of the previous step, drift to t_{n+1},
+contact forces against the triangles at the positions just set, second half kick.  So the
+structure advanced with the DEM forces of t_n gives the nodes of t_{n+1}, which give the DEM
+forces of t_{n+1}: a consistent central-difference staggering with no extra lag.
+Signs: the rock receives +F at the contact point, node i receives -w_i F (w_i barycentric).
+
+Units SI; world axes as in the paper: y vertical (gravity (0, -9.81, 0) by default).
+"""
+import math
+import warnings
+
+import numpy as np
+
+from .cluster import Cluster
+from .contact_search import find_sphere_pairs
+from .hertz_mindlin import (ContactMaterial, damping_ratio, effective_shear, effective_young,
+                            pair_friction_restitution)
+from .quaternion import quat_from_matrix, quat_multiply
+from .rigid_body import derive_all, kick, kick_drift, kinetic_energies, update_spheres
+from .sphere_contact import rocks_may_touch, sphere_contacts
+from .triangle_set import TriangleSet
+from .walls import Plane, plane_contacts
+
+STEPS_PER_CONTACT_WARN = 20
+
+
+def _vec3(v, what):
+    a = np.asarray(v, dtype=float).reshape(-1)
+    if a.shape != (3,) or not np.all(np.isfinite(a)):
+        raise ValueError(f"{what} must be three finite numbers, got {v}")
+    return a
+
+
+class DemSystem:
+    """All DEM state and the `step(dt)` that advances it.
+
+    Rock state arrays (n_rocks rows, world frame, SI): positions (centre of mass, m),
+    velocities (m/s), quaternions (w, x, y, z; principal body frame -> world), angular
+    momenta (kg m^2/s), angular_velocities (rad/s); masses (kg), inertias (principal, kg m^2).
+    """
+
+    def __init__(self, gravity=(0.0, -9.81, 0.0)):
+        self.gravity = _vec3(gravity, "gravity")
+        self.rocks = []            # (Cluster, ContactMaterial, name)
+        self.planes = []
+        self.triangle_sets = []
+        self.pos = np.zeros((0, 3))
+        self.vel = np.zeros((0, 3))
+        self.quat = np.zeros((0, 4))
+        self.angmom = np.zeros((0, 3))
+        self.time = 0.0
+        self.n_steps = 0
+        self._dirty = True
+        self._forces_valid = False
+        self._checked = (None, -1.0)
+
+    # ------------------------------------------------------------------ building
+    def add_rock(self, cluster, material, position=None, velocity=(0, 0, 0),
+                 angular_velocity=(0, 0, 0), orientation=None, name=None):
+        """Add a rock; returns its index.
+
+        cluster: dem.cluster.Cluster; material: ContactMaterial with friction and restitution.
+        position (m): world position of the centre of mass (default: the cluster's input-frame
+        centre of mass, so the input geometry is reproduced).  orientation: quaternion (4,)
+        applied to the input-frame geometry (default identity).  velocity (m/s) and
+        angular_velocity (rad/s, world frame) of the centre of mass."""
+        name = name or f"rock {len(self.rocks)}"
+        if not isinstance(cluster, Cluster):
+            raise ValueError(f"{name}: cluster must be a dem.cluster.Cluster")
+        if not isinstance(material, ContactMaterial):
+            raise ValueError(f"{name}: material must be a ContactMaterial")
+        if material.friction is None or material.restitution is None:
+            raise ValueError(f"{name}: rock material needs friction and restitution")
+        if not math.isfinite(material.young):
+            raise ValueError(f"{name}: a rock cannot be rigid (E = inf) in the Hertz law")
+        q0 = quat_from_matrix(cluster.rotation)
+        if orientation is not None:
+            qo = np.asarray(orientation, dtype=float).reshape(-1)
+            nq = np.linalg.norm(qo) if qo.shape == (4,) else 0.0
+            if not (nq > 0 and math.isfinite(nq)):
+                raise ValueError(f"{name}: orientation must be a non-zero quaternion (4,)")
+            q0 = quat_multiply(qo / nq, q0)
+        x = cluster.com if position is None else _vec3(position, f"{name}: position")
+        v = _vec3(velocity, f"{name}: velocity")
+        w = _vec3(angular_velocity, f"{name}: angular velocity")
+        R = np.empty((3, 3))
+        from .quaternion import quat_to_matrix
+        quat_to_matrix(q0, R)
+        L = R @ (cluster.inertia * (R.T @ w))
+        self.rocks.append((cluster, material, name))
+        self.pos = np.vstack([self.pos, x])
+        self.vel = np.vstack([self.vel, v])
+        self.quat = np.vstack([self.quat, q0])
+        self.angmom = np.vstack([self.angmom, L])
+        self._dirty = True
+        return len(self.rocks) - 1
+
+    def add_plane(self, point, normal, material, name=None):
+        """Add an infinite rigid plane (point m, normal towards the free side); returns index."""
+        self.planes.append(Plane(point, normal, material, name or f"plane {len(self.planes)}"))
+        self._dirty = True
+        return len(self.planes) - 1
+
+    def add_triangle_set(self, nodes, triangles, material, velocities=None, moving=True,
+                         name=None, skin=None, coplanar_angle_deg=10.0):
+        """Add a triangle set (the net: moving=True; a rigid wall: moving=False); returns its
+        index for set_triangle_nodes / triangle_node_forces.  nodes (n,3) m, triangles (m,3)
+        node ids, material: ContactMaterial of the surface, velocities (n,3) m/s, skin (m):
+        Verlet skin (default 0.3 x largest sphere radius), coplanar_angle_deg: neighbouring
+        faces closer in angle count as one smooth surface (see dem.triangle_contact)."""
+        ts = TriangleSet(nodes, triangles, material, velocities=velocities, moving=moving,
+                         name=name or f"triangle set {len(self.triangle_sets)}", skin=skin,
+                         coplanar_angle_deg=coplanar_angle_deg)
+        self.triangle_sets.append(ts)
+        self._dirty = True
+        return len(self.triangle_sets) - 1
+
+    def add_triangle_wall(self, nodes, triangles, material, name=None, coplanar_angle_deg=10.0):
+        """Add a rigid, static triangle-mesh wall; returns its triangle-set index."""
+        return self.add_triangle_set(nodes, triangles, material, moving=False,
+                                     name=name or f"triangle wall {len(self.triangle_sets)}",
+                                     coplanar_angle_deg=coplanar_angle_deg)
+
+    def set_triangle_material(self, material, set_id=0):
+        """Change the contact material (E, nu, ...) of a triangle set."""
+        if not isinstance(material, ContactMaterial):
+            raise ValueError("material must be a ContactMaterial")
+        ts = self.triangle_sets[set_id]
+        ts.material = material
+        if self._dirty:
+            return
+        # only the pair parameters change; contact history and pair list stay
+        ts.par = np.array([self._pair_params(m, material) for _, m, _ in self.rocks]
+                          ).reshape(len(self.rocks), 4)
+
+    @staticmethod
+    def _pair_params(m1, m2):
+        """[E*, G*, gamma, mu] of a material pair."""
+        mu, e = pair_friction_restitution(m1, m2)
+        return [effective_young(m1, m2), effective_shear(m1, m2), damping_ratio(e), mu]
+
+    def _pack(self):
+        """Build the flat sphere arrays and the per-pair parameter tables."""
+        if not self.rocks:
+            raise ValueError("DEM system has no rocks")
+        nr = len(self.rocks)
+        self.mass = np.array([c.mass for c, _, _ in self.rocks])
+        self.inertia = np.array([c.inertia for c, _, _ in self.rocks])
+        self.sph_rock = np.concatenate([np.full(c.n_spheres, i, np.int64)
+                                        for i, (c, _, _) in enumerate(self.rocks)])
+        self.sph_body = np.ascontiguousarray(np.vstack([c.positions for c, _, _ in self.rocks]))
+        self.sph_r = np.concatenate([c.radii for c, _, _ in self.rocks])
+        self.sph_x = np.zeros_like(self.sph_body)
+        self.bound_r = np.array([c.bounding_radius for c, _, _ in self.rocks])
+        self.rotm = np.zeros((nr, 3, 3))
+        self.omega = np.zeros((nr, 3))
+        self.force = self.mass[:, None] * self.gravity[None, :]
+        self.torque = np.zeros((nr, 3))
+        derive_all(self.quat, self.angmom, self.inertia, self.rotm, self.omega)
+        update_spheres(self.pos, self.rotm, self.sph_rock, self.sph_body, self.sph_x)
+
+        pair = self._pair_params
+        mats = [m for _, m, _ in self.rocks]
+        self.par_rr = np.array([[pair(a, b) for b in mats] for a in mats])
+        npl = len(self.planes)
+        self.plane_p = np.array([p.point for p in self.planes]).reshape(npl, 3)
+        self.plane_n = np.array([p.normal for p in self.planes]).reshape(npl, 3)
+        self.par_pl = np.array([[pair(m, p.material) for p in self.planes] for m in mats]
+                               ).reshape(nr, npl, 4)
+        ns = self.sph_r.shape[0]
+        self.plane_xi = np.zeros((ns, npl, 4))
+        self.plane_active = np.zeros((ns, npl), dtype=np.bool_)
+        # cumulative counters updated in the kernels: normal / friction dissipation (J) and
+        # the elastic energy of the last step (J)
+        if not hasattr(self, "_pl_acc"):
+            self._pl_acc = np.zeros(3)
+            self._ss_acc = np.zeros(3)
+        self._pl_acc[2] = 0.0
+        self._ss_acc[2] = 0.0
+        for ts in self.triangle_sets:
+            ts.par = np.array([pair(m, ts.material) for m in mats]).reshape(nr, 4)
+            ts.reset_contacts(ns)
+        z = np.zeros(ns + 1, np.int64)
+        self._ss_h = (z, np.zeros(0, np.int64), np.zeros((0, 4)))
+        self._ss_elastic = 0.0
+        self._skin = 0.3 * float(self.sph_r.max())
+        self._dirty = False
+        self._forces_valid = False
+
+    # ------------------------------------------------------------------ stepping
+    def set_triangle_nodes(self, x, v=None, set_id=0):
+        """Node positions x (n_nodes,3) m and velocities v (n_nodes,3) m/s of a triangle set,
+        for the time the next step(dt) ends at.  Arrays are referenced, not copied."""
+        self.triangle_sets[set_id].set_nodes(x, v)
+
+    def _contact_forces(self, dt):
+        rate = 0.0
+        if self.planes:
+            rate = plane_contacts(dt, self.plane_p, self.plane_n, self.sph_x, self.sph_r,
+                                  self.sph_rock, self.pos, self.vel, self.omega, self.mass,
+                                  self.par_pl, self.force, self.torque, self.plane_xi,
+                                  self.plane_active, self._pl_acc)
+        for ts in self.triangle_sets:
+            skin = ts.skin if ts.skin is not None else self._skin
+            r = ts.compute(dt, self.sph_x, self.sph_r, self.sph_rock, self.pos, self.vel,
+                           self.omega, self.mass, ts.par, self.force, self.torque, skin)
+            rate = max(rate, r)
+        self._ss_elastic = 0.0
+        if len(self.rocks) > 1 and rocks_may_touch(self.pos, self.bound_r):
+            off, partner = find_sphere_pairs(self.sph_x, self.sph_r, self.sph_rock)
+            ho, hj, hx = self._ss_h
+            n = partner.shape[0]
+            no = np.zeros_like(ho)
+            nj = np.zeros(n, np.int64)
+            nx = np.zeros((n, 4))
+            nc, r = sphere_contacts(dt, off, partner, self.sph_x, self.sph_r, self.sph_rock,
+                                    self.pos, self.vel, self.omega, self.mass, self.par_rr,
+                                    self.force, self.torque, ho, hj, hx, no, nj, nx,
+                                    self._ss_acc)
+            self._ss_h = (no, nj[:nc], nx[:nc])
+            self._ss_elastic = self._ss_acc[2]
+            rate = max(rate, r)
+        elif self._ss_h[1].shape[0]:
+            ns = self.sph_r.shape[0]
+            self._ss_h = (np.zeros(ns + 1, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)))
+        return rate
+
+    def step(self, dt):
+        """Advance all rocks by dt (s): velocity Verlet + free-rotor splitting; contacts at the
+        new positions.  Warns (warnings.warn) if dt resolves a contact by fewer than 20 steps."""
+        if self._dirty:
+            self._pack()
+        if not (dt > 0 and math.isfinite(dt)):
+            raise ValueError(f"time step {dt} must be > 0")
+        if not self._forces_valid:
+            # forces at the initial state, so the first half kick uses them (dt = 0: no time
+            # passes, so no spring increment and no dissipation is booked)
+            self.force[:] = self.mass[:, None] * self.gravity[None, :]
+            self.torque[:] = 0.0
+            self._contact_forces(0.0)
+            self._forces_valid = True
+        kick_drift(dt, self.pos, self.vel, self.quat, self.angmom, self.mass, self.inertia,
+                   self.force, self.torque, self.gravity, self.rotm, self.omega, self.sph_rock,
+                   self.sph_body, self.sph_x)
+        rate = self._contact_forces(dt)
+        kick(dt, self.vel, self.angmom, self.mass, self.force, self.torque, self.quat,
+             self.inertia, self.rotm, self.omega)
+        self.time += dt
+        self.n_steps += 1
+        if dt != self._checked[0] or rate > self._checked[1]:
+            self._check_dt(dt, rate)
+
+    def _check_dt(self, dt, rate):
+        from .time_step import shortest_contact_duration
+        speed = max(rate, self._checked[1] if dt == self._checked[0] else 0.0)
+        self._checked = (dt, speed)
+        if speed <= 0:
+            return
+        tc, what = shortest_contact_duration(self, speed)
+        if dt > tc / STEPS_PER_CONTACT_WARN:
+            warnings.warn(f"DEM time step {dt:.3g} s resolves the {what} contact at "
+                          f"{speed:.3g} m/s (duration {tc:.3g} s) by only {tc / dt:.1f} steps "
+                          f"(< {STEPS_PER_CONTACT_WARN}); use dt <= {tc / 50:.3g} s",
+                          stacklevel=2)
+
+    # ------------------------------------------------------------------ outputs
+    def triangle_node_forces(self, set_id=0):
+        """Forces (N) the rocks exert ON the nodes of a triangle set in the last step,
+        (n_nodes, 3), zero on untouched nodes.  The array is reused: copy it to keep it."""
+        return self.triangle_sets[set_id].node_force
+
+    def triangle_node_forces_sparse(self, set_id=0):
+        """(node_ids (k,), forces (k,3) N) of the nodes with a non-zero force (unique ids)."""
+        ts = self.triangle_sets[set_id]
+        ids = np.unique(ts.touched_nodes())
+        return ids, ts.node_force[ids].copy()
+
+    @property
+    def positions(self):
+        """Centres of mass (n_rocks, 3) m (copy)."""
+        return self.pos.copy()
+
+    @property
+    def velocities(self):
+        """Centre-of-mass velocities (n_rocks, 3) m/s (copy)."""
+        return self.vel.copy()
+
+    @property
+    def angular_velocities(self):
+        """Angular velocities in the world frame (n_rocks, 3) rad/s (copy)."""
+        if self._dirty:
+            self._pack()
+        return self.omega.copy()
+
+    @property
+    def quaternions(self):
+        """Orientations (n_rocks, 4), (w, x, y, z), principal body frame -> world (copy)."""
+        return self.quat.copy()
+
+    @property
+    def angular_momenta(self):
+        """Angular momenta about the centres of mass, world frame (n_rocks, 3) kg m^2/s."""
+        return self.angmom.copy()
+
+    def rock_state(self, i):
+        """dict with position, velocity, angular_velocity (world), quaternion of rock i."""
+        if self._dirty:
+            self._pack()
+        return {"name": self.rocks[i][2], "position": self.pos[i].copy(),
+                "velocity": self.vel[i].copy(), "angular_velocity": self.omega[i].copy(),
+                "quaternion": self.quat[i].copy()}
+
+    def sphere_positions(self):
+        """World centres (n_spheres, 3) m and radii (n_spheres,) m of all spheres."""
+        if self._dirty:
+            self._pack()
+        return self.sph_x.copy(), self.sph_r.copy()
+
+    def rock_force(self, i):
+        """Total force (N, gravity included) and torque about the centre of mass (N m) on rock
+        i at the end of the last step."""
+        return self.force[i].copy(), self.torque[i].copy()
+
+    def kinetic_energy(self):
+        """Total kinetic energy of the rocks (J): translational + rotational."""
+        if self._dirty:
+            self._pack()
+        et, er = kinetic_energies(self.vel, self.angmom, self.omega, self.mass)
+        return float(et.sum() + er.sum())
+
+    def kinetic_energies(self):
+        """(translational (n,), rotational (n,)) kinetic energies of the rocks (J)."""
+        if self._dirty:
+            self._pack()
+        return kinetic_energies(self.vel, self.angmom, self.omega, self.mass)
+
+    def potential_energy(self):
+        """Gravitational potential energy -sum m g.x (J), zero at the origin."""
+        if self._dirty:
+            self._pack()
+        return float(-(self.mass * (self.pos @ self.gravity)).sum())
+
+    @property
+    def contact_elastic_energy(self):
+        """Energy stored in the contact springs now (J)."""
+        e = float(self._pl_acc[2]) + self._ss_elastic if hasattr(self, "_pl_acc") else 0.0
+        return e + sum(ts.elastic_energy for ts in self.triangle_sets)
+
+    @property
+    def dissipated_normal(self):
+        """Energy dissipated so far by the normal dashpots of all contacts (J)."""
+        if not hasattr(self, "_pl_acc"):
+            return 0.0
+        return float(self._pl_acc[0] + self._ss_acc[0]) + \
+            sum(ts.dissipated_normal for ts in self.triangle_sets)
+
+    @property
+    def dissipated_friction(self):
+        """Energy dissipated so far by Coulomb slip of all contacts (J)."""
+        if not hasattr(self, "_pl_acc"):
+            return 0.0
+        return float(self._pl_acc[1] + self._ss_acc[1]) + \
+            sum(ts.dissipated_friction for ts in self.triangle_sets)
+
+    @property
+    def dissipated_energy(self):
+        """Energy dissipated so far by normal dashpots and Coulomb slip, all contacts (J)."""
+        return self.dissipated_normal + self.dissipated_friction
+
+    @property
+    def contact_work(self):
+        """Work done so far by the contact forces ON the triangle-set nodes, sum f.v dt (J)
+        (so, for a rigid-wall-only run, kinetic + potential + elastic + dissipated + this
+        stays constant up to the integrator's O(dt^2) error)."""
+        return sum(ts.work_on_nodes for ts in self.triangle_sets)
+
+    def energy_balance(self):
+        """dict of kinetic, potential, elastic, dissipated, work_on_triangles and their sum
+        (J); the sum is conserved up to the integration error."""
+        k = self.kinetic_energy()
+        p = self.potential_energy()
+        el = self.contact_elastic_energy
+        d = self.dissipated_energy
+        w = self.contact_work
+        return {"kinetic": k, "potential": p, "elastic": el, "dissipated": d,
+                "work_on_triangles": w, "total": k + p + el + d + w}
+
+    def recommended_time_step(self, impact_speed=None, steps_per_contact=50):
+        """(dt s, reasons dict): see dem.time_step.recommended_time_step."""
+        from .time_step import recommended_time_step
+        return recommended_time_step(self, impact_speed, steps_per_contact)

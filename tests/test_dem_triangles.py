@@ -1,0 +1,162 @@
+"""Sphere-triangle contact: each physical contact once on shared edges and vertices, exact
+force/moment transfer to the nodes of a moving triangle set, and a valid Verlet pair list."""
+import math
+
+import numpy as np
+import pytest
+
+from dem.cluster import Cluster
+from dem.hertz_mindlin import ContactMaterial
+from dem.system import DemSystem
+
+ROCK = ContactMaterial(1e7, 0.25, friction=0.4, restitution=0.6)
+NET = ContactMaterial(1e7, 0.25)
+H = 0.125  # grid spacing (binary exact, so "on the edge" is exact)
+
+
+def grid_mesh(n=8, h=H, y=None):
+    """Flat (x, z) grid of (2n)^2 squares, each split in two with alternating diagonals, so
+    interior vertices are shared by 4 or 8 triangles; y(x, z) optional height function."""
+    k = np.arange(-n, n + 1) * h
+    X, Z = np.meshgrid(k, k, indexing="ij")
+    Y = np.zeros_like(X) if y is None else y(X, Z)
+    nodes = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
+    m = 2 * n + 1
+    tris = []
+    for i in range(2 * n):
+        for j in range(2 * n):
+            a, b, c, d = i * m + j, (i + 1) * m + j, (i + 1) * m + j + 1, i * m + j + 1
+            if (i + j) % 2 == 0:
+                tris += [[a, b, c], [a, c, d]]
+            else:
+                tris += [[a, b, d], [b, c, d]]
+    return nodes, np.array(tris)
+
+
+def single_triangle():
+    return np.array([[-20.0, 0, -20.0], [20.0, 0, -20.0], [0.0, 0, 20.0]]), np.array([[0, 2, 1]])
+
+
+def drop(nodes, tris, point, v=(0.0, -3.0, 0.0), w=(0.0, 0.0, 0.0), steps=2500, dt=2e-5):
+    s = DemSystem(gravity=(0, -9.81, 0))
+    r = 0.1
+    s.add_rock(Cluster.sphere(r, density=2500.0), ROCK,
+               position=(point[0], r + 1e-6, point[1]), velocity=v, angular_velocity=w)
+    s.add_triangle_wall(nodes, tris, NET)
+    F = np.empty((steps, 3))
+    T = np.empty((steps, 3))
+    for k in range(steps):
+        s.step(dt)
+        F[k], T[k] = s.rock_force(0)
+    return s, F, T
+
+
+@pytest.mark.parametrize("where,point", [
+    ("shared axis edge", (0.0625, 0.0)),
+    ("shared diagonal edge", (0.0625, 0.0625)),
+    ("vertex of 8 triangles", (0.0, 0.0)),
+    ("vertex of 4 triangles", (0.125, 0.0)),
+    ("off-feature point", (0.0311, 0.0723)),
+])
+@pytest.mark.parametrize("oblique", [False, True])
+def test_flat_mesh_equals_single_triangle(where, point, oblique):
+    kw = dict(v=(1.5, -3.0, 0.7), w=(2.0, 0.0, -20.0)) if oblique else {}
+    ref, F0, T0 = drop(*single_triangle(), point, **kw)
+    s, F, T = drop(*grid_mesh(), point, **kw)
+    scale = np.abs(F0).max()
+    assert scale > 100.0                       # a real impact happened
+    assert np.abs(F - F0).max() <= 1e-10 * scale
+    assert np.abs(T - T0).max() <= 1e-10 * scale * 0.1
+    assert np.allclose(s.velocities, ref.velocities, rtol=0, atol=1e-10)
+    assert ref.velocities[0, 1] > 1.0          # it rebounded
+
+
+def test_moving_triangles_forces_and_moments_balance():
+    # a bumpy, moving surface hit by a spinning cluster; node forces must mirror the rock's
+    nodes, tris = grid_mesh(n=6, h=0.1, y=lambda x, z: 0.05 * np.sin(3 * x) * np.cos(2 * z))
+    rng = np.random.default_rng(1)
+    vel = 0.5 * rng.standard_normal(nodes.shape)
+    vel[:, 1] += 1.0
+    cl = Cluster.from_spheres([[0, 0, 0], [0.15, 0.05, 0.0], [-0.1, 0.0, 0.12]],
+                              [0.12, 0.1, 0.09], density=2500.0, resolution=60)
+    s = DemSystem()
+    s.add_rock(cl, ROCK, position=(0.05, 0.3, 0.02), velocity=(0.8, -4.0, -0.3),
+               angular_velocity=(5.0, 3.0, -12.0))
+    s.add_triangle_set(nodes, tris, NET, velocities=vel)
+    x = nodes.copy()
+    o = np.array([1.3, -2.1, 0.7])
+    g = s.mass[0] * s.gravity if hasattr(s, "mass") else None
+    dt = 2e-5
+    worst_f = worst_m = 0.0
+    fmax = 0.0
+    multi = 0
+    for k in range(3000):
+        x = x + vel * dt
+        s.set_triangle_nodes(x, vel)
+        s.step(dt)
+        f_nodes = s.triangle_node_forces()
+        F, T = s.rock_force(0)
+        Fc = F - s.mass[0] * s.gravity
+        scale = max(np.linalg.norm(Fc), 1e-30)
+        fmax = max(fmax, scale)
+        if s.triangle_sets[0].n_contacts > 1:
+            multi += 1
+        worst_f = max(worst_f, np.linalg.norm(f_nodes.sum(axis=0) + Fc) / scale)
+        m_nodes = np.cross(x - o, f_nodes).sum(axis=0)
+        m_rock = T + np.cross(s.pos[0] - o, Fc)
+        worst_m = max(worst_m, np.linalg.norm(m_nodes + m_rock) / (scale * 3.0))
+    assert fmax > 100.0 and multi > 10
+    assert worst_f < 1e-10, worst_f
+    assert worst_m < 1e-10, worst_m
+
+
+def test_verlet_pair_list_matches_rebuild_every_step():
+    nodes, tris = grid_mesh(n=6, h=0.1, y=lambda x, z: 0.04 * np.cos(4 * x + z))
+    vel = np.zeros_like(nodes)
+    vel[:, 1] = 2.0 * np.cos(3 * nodes[:, 0])          # a waving surface
+    cl = Cluster.from_spheres([[0, 0, 0], [0.15, 0.05, 0.0]], [0.1, 0.08], density=2500.0,
+                              resolution=60)
+    runs = []
+    for skin in (None, 0.0):
+        s = DemSystem()
+        s.add_rock(cl, ROCK, position=(0.0, 0.25, 0.0), velocity=(2.0, -3.0, 1.0),
+                   angular_velocity=(0, 10.0, 5.0))
+        s.add_triangle_set(nodes, tris, NET, velocities=vel, skin=skin)
+        x = nodes.copy()
+        F = []
+        for k in range(2500):
+            x = x + vel * 2e-5
+            s.set_triangle_nodes(x, vel)
+            s.step(2e-5)
+            F.append(s.rock_force(0)[0])
+        runs.append((np.array(F), s.triangle_sets[0].n_rebuilds))
+    (Fa, na), (Fb, nb) = runs
+    assert nb == 2501 and na < nb / 5          # the skin really saves rebuilds
+    assert np.abs(Fa - Fb).max() <= 1e-12 * np.abs(Fb).max()
+
+
+def test_shallow_concave_fold_is_one_contact():
+    # two triangles meeting in a 3-degree valley along the x axis; a sphere dropped on the
+    # fold must feel one contact (like a flat surface), not two (1.32x the peak force)
+    a = math.radians(3.0)
+    L = 5.0
+    nodes = np.array([[-L, 0, 0], [L, 0, 0], [0, L * math.sin(a), L * math.cos(a)],
+                      [0, L * math.sin(a), -L * math.cos(a)]])
+    tris = np.array([[0, 1, 2], [1, 0, 3]])
+    peaks = {}
+    for label, angle in (("rule", 10.0), ("no rule", 0.0)):
+        s = DemSystem(gravity=(0, 0, 0))
+        s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.3, 0.1 + 1e-6, 0),
+                   velocity=(0, -3.0, 0))
+        s.add_triangle_wall(nodes, tris, NET, coplanar_angle_deg=angle)
+        fmax, nmax = 0.0, 0
+        for _ in range(2500):
+            s.step(2e-5)
+            fmax = max(fmax, np.linalg.norm(s.rock_force(0)[0]))
+            nmax = max(nmax, s.triangle_sets[0].n_contacts)
+        peaks[label] = (fmax, nmax)
+    _, F0, _ = drop(*single_triangle(), (0.3, 0.0), v=(0, -3.0, 0))
+    f_flat = np.abs(F0[:, 1] + 9.81 * Cluster.sphere(0.1, density=2500.0).mass).max()
+    assert peaks["rule"][1] == 1
+    assert peaks["rule"][0] == pytest.approx(f_flat, rel=0.03)
+    assert peaks["no rule"][1] == 2 and peaks["no rule"][0] > 1.2 * f_flat
