@@ -25,11 +25,35 @@ def load_mesh(scene):
         except ValueError as e:
             raise SceneError(f"{fname}: [mesh]: {e}") from None
     from meshes.gmsh_io import read_msh
+    if m["generator"] == "barrier":
+        return barrier_mesh(scene)
     path = resolve_path(scene, m["file"], "[mesh].file")
     try:
         return read_msh(path)
     except ValueError as e:
         raise SceneError(f"{fname}: [mesh].file: {e}") from None
+
+
+def barrier_mesh(scene):
+    """Mesh the [barrier] with gmsh once per parameter set (cached in meshes/cache/)."""
+    import hashlib
+    import json
+    import os
+    from meshes.barrier import BarrierGeometry, build_barrier
+    from meshes.gmsh_io import read_msh
+    try:
+        geom = BarrierGeometry.from_dict(scene["barrier"])
+        geom.check()
+    except ValueError as e:
+        raise SceneError(f"{scene['_file']}: [barrier]: {e}") from None
+    key = hashlib.sha1(json.dumps(geom.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.join(root, "meshes", "cache", f"barrier_{key}.msh")
+    if not os.path.exists(path):
+        tmp = path + f".{os.getpid()}.msh"
+        build_barrier(geom, tmp)
+        os.replace(tmp, path)
+    return read_msh(path)
 
 
 def group_cells(scene, groups, name, kind, where):

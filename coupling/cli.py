@@ -2,6 +2,7 @@
 
     rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...]
     rockfall check SCENE.toml [--set KEY=VALUE ...]
+    rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
 
 With no SCENE, `rockfall run` runs the embedded default scene. Every scene or input problem
 prints one line `rockfall: error: ...` and exits 2; a run stopped by a blow-up exits 3 after
@@ -77,6 +78,17 @@ def cmd_run(args):
     return 0
 
 
+def cmd_sweep(args):
+    from .sweep import sweep
+    if not args.vary:
+        return _err("sweep needs at least one --vary KEY=V1,V2,...")
+    scene = args.scene or DEFAULT_SCENE
+    out = args.out or os.path.join("out", "sweep_" + os.path.splitext(os.path.basename(scene))[0])
+    results = sweep(scene, args.vary, out, jobs=args.jobs, extra_sets=args.set or ())
+    failed = [i for i, r in results.items() if "error" in r]
+    return 3 if failed else 0
+
+
 def main(argv=None):
     logging.getLogger().setLevel(logging.WARNING)
     p = argparse.ArgumentParser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
@@ -89,10 +101,16 @@ def main(argv=None):
                        help="override a scene key, e.g. --set time.end=0.5 --set rock.0.velocity=[0,-5,0]")
         if name == "run":
             q.add_argument("--out", help="output folder (default out/<scene name>)")
+    q = sub.add_parser("sweep", help="a parameter study: every combination of the --vary values, in parallel")
+    q.add_argument("scene", nargs="?", help="scene file (TOML; default: the embedded default)")
+    q.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", help="a key and its values, e.g. dem.friction=0.15,0.25,0.4")
+    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
+    q.add_argument("--out", help="output folder (default out/sweep_<scene>)")
+    q.add_argument("--jobs", type=int, help="parallel runs without MPI (default: the cores)")
     args = p.parse_args(argv)
     from .scene import SceneError
     try:
-        return {"run": cmd_run, "check": cmd_check}[args.cmd](args)
+        return {"run": cmd_run, "check": cmd_check, "sweep": cmd_sweep}[args.cmd](args)
     except SceneError as e:
         return _err(str(e))
     except (ValueError, OSError) as e:

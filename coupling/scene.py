@@ -97,6 +97,8 @@ TABLES = {
         "subcycles": Key("float_or_str", "auto", "-", "DEM steps per structure step, or \"auto\" (from the contact step)"),
     },
     "dem": {
+        "parameter_set": Key("str", "none", "-", "the paper's DEM parameter sets (section 5.1): \"A\" (mu 0.4, e 0.6, E 1e6, alpha 146.25 deg), \"B\" (0.4, 0.6, 2e6, 168.75), \"C\" (0.4, 0.3, 2e6, 45); sets friction, restitution, young and each rock's default rotation_angle",
+                             choices=("none", "A", "B", "C")),
         "young": Key("float", 1.0e6, "Pa", "default contact Young's modulus E_DE of rocks (paper set A: 1e6)", positive),
         "poisson": Key("float", 0.25, "-", "default contact Poisson ratio", poisson),
         "restitution": Key("float", 0.6, "-", "default coefficient of restitution e_DE", unit_interval_open_closed),
@@ -108,10 +110,29 @@ TABLES = {
         "contact_poisson": Key("float", 0.25, "-", "the net's contact Poisson ratio", poisson),
         "relax": Key("bool", False, "-", "find the dead-load equilibrium (dynamic relaxation) before the run", None),
         "relax_tolerance": Key("float", 1e-6, "-", "relaxation stops when max residual <= this x max applied nodal force", positive),
+        "relax_max_steps": Key("int", 200000, "-", "relaxation gives up after this many steps (an error)", positive),
+        "initial_state": Key("str", None, "-", "start from a saved structural state (deadload.npz of an earlier run with relax = true) instead of the mesh's reference state"),
+    },
+    "barrier": {
+        "n_posts": Key("int", 3, "-", "number of posts (paper: 3)", positive),
+        "post_spacing": Key("float", 9.0, "m", "post spacing along x (paper: 9 m)", positive),
+        "post_height": Key("float", 8.0, "m", "post length (paper: 8 m)", positive),
+        "post_inclination_deg": Key("float", 30.0, "deg", "posts lean out of the face by this angle from vertical (assumed)"),
+        "post_foot_height": Key("float", 15.0, "m", "height of the post feet above the slope toe (assumed)", positive),
+        "slope_angle_deg": Key("float", 80.0, "deg", "slope face angle from horizontal, near-vertical (assumed)"),
+        "slope_height": Key("float", 35.0, "m", "modelled face height", positive),
+        "net_hanging_length": Key("float", 12.0, "m", "net length from the top rope down (assumed)"),
+        "mesh_size": Key("float", 0.5, "m", "net element size", positive),
+        "retention_rise": Key("float", 4.0, "m", "retention anchors above the post heads (assumed)"),
+        "retention_spread": Key("float", 3.0, "m", "retention anchors' offset along x from each post (assumed)", positive),
+        "lateral_offset": Key("float", 6.0, "m", "lateral anchors beyond the outer posts (assumed)", positive),
+        "top_anchor_offset": Key("float", 4.0, "m", "top-rope roller and anchors beyond the outer posts (assumed)", positive),
+        "roller": Key("bool", True, "-", "a deflection roller on the first side of the top rope (paper Fig. 3A)"),
+        "slope_mesh_size": Key("float", 3.0, "m", "triangle size of the rigid slope wall", positive),
     },
     "mesh": {
-        "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net) or \"file\" (gmsh .msh with physical groups)",
-                         choices=("rectangle", "file")),
+        "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net), \"barrier\" (the attenuator of [barrier], meshed by gmsh) or \"file\" (gmsh .msh with physical groups)",
+                         choices=("rectangle", "barrier", "file")),
         "file": Key("str", None, "-", "gmsh .msh file (generator = \"file\"), relative to the scene file"),
         "size": Key("vec2", [4.0, 4.0], "m", "rectangle: side lengths along axis_u and axis_v"),
         "divisions": Key("ints2", [16, 16], "-", "rectangle: squares along u and v (2 triangles each)"),
@@ -286,6 +307,10 @@ def _cross_checks(sc, fname):
     structural = sc["membrane"] or sc["truss"] or sc["sliding_cable"]
     if structural and sc["mesh"] is None:
         raise SceneError(f"{fname}: [mesh]: the scene declares structural components but no [mesh]")
+    if sc["mesh"] is not None and sc["mesh"]["generator"] == "barrier" and sc["barrier"] is None:
+        sc["barrier"] = _fill("[barrier]", TABLES["barrier"], {}, fname)
+    if sc["barrier"] is not None and (sc["mesh"] is None or sc["mesh"]["generator"] != "barrier"):
+        raise SceneError(f"{fname}: [barrier]: given, but [mesh].generator is not \"barrier\"")
     if sc["mesh"] is not None and sc["mesh"]["generator"] == "file" and not sc["mesh"]["file"]:
         raise SceneError(f"{fname}: [mesh].file: generator = \"file\" needs a file")
     if not structural and not sc["rock"]:
@@ -343,13 +368,34 @@ def load_scene(path, overrides=()):
     return validate(raw, fname, base_dir=os.path.dirname(os.path.abspath(fname)))
 
 
+PARAMETER_SETS = {   # paper section 5.1: mu_DE, e_DE, E_DE [Pa], alpha_DE [deg]
+    "A": dict(friction=0.4, restitution=0.6, young=1.0e6, alpha=146.25),
+    "B": dict(friction=0.4, restitution=0.6, young=2.0e6, alpha=168.75),
+    "C": dict(friction=0.4, restitution=0.3, young=2.0e6, alpha=45.0),
+}
+
+
+def _apply_parameter_set(sc, raw, fname):
+    name = sc["dem"]["parameter_set"]
+    if name == "none":
+        return
+    ps = PARAMETER_SETS[name]
+    for k in ("friction", "restitution", "young"):
+        if k in raw.get("dem", {}):
+            raise SceneError(f"{fname}: [dem].{k}: given together with parameter_set = \"{name}\" (which sets it)")
+        sc["dem"][k] = ps[k]
+    for i, r in enumerate(raw.get("rock", [])):
+        if "rotation_angle" not in r:
+            sc["rock"][i]["rotation_angle"] = ps["alpha"]
+
+
 def validate(raw, fname="scene", base_dir="."):
     for k in raw:
         if k not in TABLES and k not in ARRAYS:
             raise SceneError(f"{fname}: [{k}]: unknown section")
     sc = {}
     for sec, schema in TABLES.items():
-        if sec == "mesh":
+        if sec in ("mesh", "barrier"):
             sc[sec] = _fill(f"[{sec}]", schema, raw[sec], fname) if sec in raw else None
         elif sec == "time":
             if sec not in raw:
@@ -363,6 +409,7 @@ def validate(raw, fname="scene", base_dir="."):
             raise SceneError(f"{fname}: [{sec}]: write [[{sec}]] (an array of tables)")
         sc[sec] = [_fill(f"[[{sec}]] {i}", schema, g, fname) for i, g in enumerate(given)]
     _cross_checks(sc, fname)
+    _apply_parameter_set(sc, raw, fname)
     sc["_file"] = fname
     sc["_dir"] = base_dir
     return sc

@@ -182,11 +182,52 @@ class Simulation:
         total = k_r + k_s + strain + grav + diss - work
         return [k_r, k_s, strain, grav, diss, work], total
 
+    # -- dead load ----------------------------------------------------------------------
+    def prepare_structure(self):
+        """Start state of the structure: a saved state, or the dead-load equilibrium found by
+        dynamic relaxation (kinetic damping), saved to deadload.npz; else the reference."""
+        sc, s = self.scene, self.structure
+        if s is None:
+            return None
+        st = sc["structure"]
+        info = None
+        if st["initial_state"]:
+            from .scene import resolve_path
+            path = resolve_path(sc, st["initial_state"], "[structure].initial_state")
+            try:
+                s.load_state(path)
+            except (ValueError, KeyError) as e:
+                raise SceneError(f"{sc['_file']}: [structure].initial_state: {e}") from None
+            info = {"initial_state": path}
+        elif st["relax"]:
+            from structure_fenicsx.dynamic_relaxation import relax, residual_max
+            dt_r = sc["time"]["safety"] * self.limits["structure"]
+            t0 = time.perf_counter()
+            ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"])
+            if not ok:
+                raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
+                                 f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")
+            s.reset_clock()
+            if self.out:
+                os.makedirs(self.out, exist_ok=True)
+                s.save_state(os.path.join(self.out, "deadload.npz"))
+            R = s.reactions()
+            info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
+                    "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity))}
+            if self.rank == 0:
+                print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, "
+                      f"support reactions {np.linalg.norm(R):.6g} N vs weight {info['weight_N']:.6g} N")
+        if self.interface is not None:
+            x, v = self.interface.pull()
+            self.dem.set_triangle_nodes(x, v, self.net_set)
+        return info
+
     # -- run ----------------------------------------------------------------------------
     def run(self, progress=None):
         """Run to time.end; writes outputs in self.out; returns the summary dict."""
         from .outputs import RunOutputs
         sc = self.scene
+        deadload = self.prepare_structure()
         s, dem, itf = self.structure, self.dem, self.interface
         dt, nsub = self.dt, self.subcycles
         every = max(1, int(round(sc["output"]["interval"] / dt)))
@@ -275,7 +316,7 @@ class Simulation:
                    "simulated_s": t_end, "dt": dt, "stable_dt": self.stable_dt if math.isfinite(self.stable_dt) else None,
                    "subcycles": nsub, "ranks": self.comm.size, "max_energy_balance_error": max_err,
                    "final_positions": {}, "max_net_displacement": max_u, "peak_forces": peak,
-                   "stopped": stop}
+                   "stopped": stop, "dead_load": deadload}
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()

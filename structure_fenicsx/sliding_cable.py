@@ -915,6 +915,17 @@ class SlidingCableComponent:
         """Friction work so far [J] (same on every rank)."""
         return self.cable.dissipated_energy
 
+    def reset_dissipation(self):
+        self.cable.dissipated_energy = 0.0
+
+    def get_state(self):
+        """The friction state (unstretched chain lengths, stick/slip) for save/restart."""
+        return self.cable.get_state()
+
+    def set_state(self, state):
+        if state:
+            self.cable.set_state(state)
+
     def tension(self):
         """Axial force per segment [N] at the displacement last pulled."""
         return self.cable.tension(self.x)

@@ -212,6 +212,44 @@ class Structure:
         self.time += dt
         self.steps += 1
 
+    def reset_clock(self):
+        """Make the current state the start of a run: time and step count zero, velocities
+        zero, energy accumulators cleared (after a dead-load relaxation)."""
+        self.time = 0.0
+        self.steps = 0
+        self.state.v[:] = 0.0
+        self._started = False
+        self.dissipated = self.external_work = self.interface_work = 0.0
+        for c in self.components:
+            if hasattr(c, "reset_dissipation"):
+                c.reset_dissipation()
+
+    def save_state(self, path):
+        """Write the displacement and the components' internal states (cable friction) to an
+        .npz file (rank 0; collective)."""
+        U = self.displacement()
+        extra = {}
+        for c in self.components:
+            if hasattr(c, "get_state"):
+                for k, v in c.get_state().items():
+                    extra[f"{c.name}::{k}"] = np.asarray(v)
+        if self.comm.rank == 0:
+            np.savez(path, u=U, **extra)
+
+    def load_state(self, path):
+        """Set the displacement (and cable states) from `save_state`'s file; velocities zero."""
+        with np.load(path) as d:
+            U = d["u"]
+            if U.shape != (self.state.N, 3):
+                raise ValueError(f"{path}: state has {U.shape[0]} nodes, the structure has {self.state.N}")
+            lo, hi = self.state.node_range
+            self.state.u[:] = U[lo:hi].ravel()
+            for c in self.components:
+                if hasattr(c, "set_state"):
+                    pre = f"{c.name}::"
+                    c.set_state({k[len(pre):]: d[k] for k in d.files if k.startswith(pre)})
+        self.reset_clock()
+
     # -- energy and reactions -------------------------------------------------------------
     def energies(self):
         """Energy terms [J] at the time of the last completed step's start (t_n).
