@@ -107,9 +107,14 @@ class Simulation:
             dt_s, per = self.structure.stable_dt()
             limits.update({f"structure:{k}": v for k, v in per.items()})
             limits["structure"] = dt_s
+        strong = sc["coupling"]["scheme"] == "strong"
+        if strong and self.interface is None:
+            raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
         if self.interface is not None:
             limits["contact-net node"] = self._contact_node_dt()
-        stable = min(limits.values()) if limits else math.inf
+        # strong coupling treats the contact on the net implicitly: its node limit does not bind
+        binding = {k: v for k, v in limits.items() if not (strong and k == "contact-net node")}
+        stable = min(binding.values()) if binding else math.inf
         self.dem_dt_recommended = None
         if self.dem is not None:
             self.dem_dt_recommended, self.dem_reasons = self.dem.recommended_time_step(self._impact_speed())
@@ -118,7 +123,7 @@ class Simulation:
         else:
             dt = t["dt"]
             if dt > stable and not t["force_dt"]:
-                worst = min(limits, key=limits.get)
+                worst = min(binding, key=binding.get)
                 raise SceneError(f"{sc['_file']}: time.dt: {dt:.4g} s is above the stable step {stable:.4g} s "
                                  f"(set by {worst}); lower it, use \"auto\", or set time.force_dt = true")
         if dt > t["end"]:
@@ -136,8 +141,10 @@ class Simulation:
                 raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
             self.subcycles = int(sub)
         self.n_steps = int(math.ceil(t["end"] / dt - 1e-9))
-        if sc["coupling"]["scheme"] == "strong":
-            raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" is not implemented yet; use \"weak\"")
+        self.strong = None
+        if strong:
+            from .strong_coupling import StrongCoupling
+            self.strong = StrongCoupling(self, sc["coupling"]["max_iterations"], sc["coupling"]["tolerance"])
 
     # -- report -----------------------------------------------------------------------
     def describe(self):
@@ -265,7 +272,9 @@ class Simulation:
                 write = step % every == 0
                 if write and dem is not None:
                     self._write_rocks(out, t_n)
-                if s is not None:
+                if self.strong is not None:
+                    self.strong.step(dt)
+                elif s is not None:
                     s.step(dt)
                 e_s = s.energies() if (s is not None and write) else None
                 if write:
@@ -295,7 +304,8 @@ class Simulation:
                         if xdmf is not None:
                             xdmf.write(t_n)
                 if dem is not None:
-                    self._dem_advance(x_old, v_old, f_avg, dt, nsub)
+                    if self.strong is None:
+                        self._dem_advance(x_old, v_old, f_avg, dt, nsub)
                     dem_e = dem.energy_balance() if (step + 1) % every == 0 else dem_e
                     if write and not np.isfinite(dem.pos).all():
                         raise RunStopped(f"blow-up at step {step} (t = {t_n:.6g} s): a rock position is not finite")
@@ -316,7 +326,8 @@ class Simulation:
                    "simulated_s": t_end, "dt": dt, "stable_dt": self.stable_dt if math.isfinite(self.stable_dt) else None,
                    "subcycles": nsub, "ranks": self.comm.size, "max_energy_balance_error": max_err,
                    "final_positions": {}, "max_net_displacement": max_u, "peak_forces": peak,
-                   "stopped": stop, "dead_load": deadload}
+                   "stopped": stop, "dead_load": deadload,
+                   "coupling": self.strong.summary() if self.strong is not None else {"scheme": "weak"}}
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()
@@ -360,6 +371,8 @@ class Simulation:
             out.rocks.row([t, name] + dem.pos[i].tolist() + dem.vel[i].tolist() + w[i].tolist())
 
     def destroy(self):
+        if getattr(self, "strong", None) is not None:
+            self.strong.destroy()
         if self.interface is not None:
             self.interface.destroy()
         if self.structure is not None:

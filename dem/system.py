@@ -14,6 +14,7 @@ Signs: the rock receives +F at the contact point, node i receives -w_i F (w_i ba
 
 Units SI; world axes as in the paper: y vertical (gravity (0, -9.81, 0) by default).
 """
+import copy
 import math
 import warnings
 
@@ -270,6 +271,68 @@ class DemSystem:
                           f"{speed:.3g} m/s (duration {tc:.3g} s) by only {tc / dt:.1f} steps "
                           f"(< {STEPS_PER_CONTACT_WARN}); use dt <= {tc / 50:.3g} s",
                           stacklevel=2)
+
+    # ------------------------------------------------------------------ save / restore
+    # (strong coupling: repeat one step from the same state with other node positions)
+    _SNAP_SKIP = frozenset(("rocks", "planes", "triangle_sets"))   # configuration, not state
+    _SNAP_SKIP_SET = frozenset(("x", "v"))   # node position/velocity references (the caller's)
+
+    @staticmethod
+    def _is_state(value):
+        """Arrays, scalars, strings, None and tuples/lists/dicts of those: copied by a snapshot.
+        Anything else (materials, clusters, planes) is configuration a step does not change."""
+        if value is None or isinstance(value, (np.ndarray, np.generic, bool, int, float, str)):
+            return True
+        if isinstance(value, (tuple, list)):
+            return all(DemSystem._is_state(v) for v in value)
+        if isinstance(value, dict):
+            return all(DemSystem._is_state(v) for v in value.values())
+        return False
+
+    @staticmethod
+    def _snap_attrs(obj, skip, memo):
+        return {k: copy.deepcopy(v, memo) for k, v in obj.__dict__.items()
+                if k not in skip and DemSystem._is_state(v)}
+
+    @staticmethod
+    def _restore_attrs(obj, saved, skip, memo):
+        fresh = copy.deepcopy(saved, memo)   # copies again: a snapshot can be restored many times
+        for k in [k for k, v in obj.__dict__.items()
+                  if k not in skip and k not in fresh and DemSystem._is_state(v)]:
+            delattr(obj, k)                   # created after the snapshot (e.g. by a first step)
+        obj.__dict__.update(fresh)
+
+    def save_state(self):
+        """A snapshot of everything `step` changes: rock arrays, forces/torques, time, step
+        count, the plane / sphere-pair contact histories and energy counters, and for every
+        triangle set its pair list, double-buffered contact history, node_force and counters.
+        Copied generically (every array / scalar / tuple-of-arrays attribute), so new state
+        attributes are covered without listing them.  Not copied: the triangle sets' node
+        position/velocity arrays (`set_triangle_nodes` references the caller's arrays; set
+        them again after `restore_state`) and configuration objects (materials, clusters)."""
+        memo = {}
+        for ts in self.triangle_sets:
+            for k in self._SNAP_SKIP_SET:     # aliases of the node arrays stay references
+                if k in ts.__dict__:
+                    memo[id(ts.__dict__[k])] = ts.__dict__[k]
+        return {"n_rocks": len(self.rocks), "n_planes": len(self.planes),
+                "system": self._snap_attrs(self, self._SNAP_SKIP, memo),
+                "sets": [self._snap_attrs(ts, self._SNAP_SKIP_SET, memo) for ts in self.triangle_sets]}
+
+    def restore_state(self, snapshot):
+        """Return to the state of `save_state` (same rocks, planes and triangle sets): a step
+        after it reproduces the step after the snapshot bit for bit (given the same nodes)."""
+        if (snapshot["n_rocks"], snapshot["n_planes"], len(snapshot["sets"])) != \
+                (len(self.rocks), len(self.planes), len(self.triangle_sets)):
+            raise ValueError("restore_state: rocks, planes or triangle sets were added after the snapshot")
+        memo = {}
+        for ts in self.triangle_sets:
+            for k in self._SNAP_SKIP_SET:
+                if k in ts.__dict__:
+                    memo[id(ts.__dict__[k])] = ts.__dict__[k]
+        self._restore_attrs(self, snapshot["system"], self._SNAP_SKIP, memo)
+        for ts, saved in zip(self.triangle_sets, snapshot["sets"]):
+            self._restore_attrs(ts, saved, self._SNAP_SKIP_SET, memo)
 
     # ------------------------------------------------------------------ outputs
     def triangle_node_forces(self, set_id=0):

@@ -250,6 +250,95 @@ class Structure:
                     c.set_state({k[len(pre):]: d[k] for k in d.files if k.startswith(pre)})
         self.reset_clock()
 
+    # == strong coupling: a step predicted without committing ==============================
+    # `step(dt)` == `begin_step(dt)` + `finish_step(dt)` (bit for bit, tested). Between the two
+    # the caller may change `state.f_ext` (the interface force F) any number of times; the
+    # step is affine in it, so the caller predicts u_n+1(F) and v_n+1/2(F) from the map that
+    # begin_step returns without assembling again (coupling.strong_coupling).
+    def begin_step(self, dt):
+        """Assemble f_int(u_n) once and return (v0, g), owned flat arrays (reused, do not
+        keep): with f_ext changed by dF from its value now, the step gives
+
+            v_n+1/2 = v0 + g * dF,    u_n+1 = u_n + dt * v_n+1/2
+
+        (g = dt M^-1 / (1 + alpha dt/2), dt/2 M^-1 on the first step, 0 on held dofs; exact
+        up to round-off). Commit with `finish_step(dt)` (collective)."""
+        st = self.state
+        self.internal_force()
+        if not hasattr(self, "_pred_v0"):
+            self._pred_v0 = np.zeros_like(st.u)
+            self._pred_g = np.zeros_like(st.u)
+            self._pred_fint = np.zeros_like(st.u)
+        np.copyto(self._pred_fint, st.f_int)
+        f = self.f_grav + self.f_load + st.f_ext - st.f_int
+        a = f * self.inv_m
+        al = self.damping
+        v0, g = self._pred_v0, self._pred_g
+        if not self._started:
+            v0[:] = st.v + 0.5 * dt * (a - al * st.v)
+            np.multiply(self.inv_m, 0.5 * dt, out=g)
+        else:
+            v0[:] = ((1.0 - 0.5 * al * dt) * st.v + dt * a) / (1.0 + 0.5 * al * dt)
+            np.multiply(self.inv_m, dt / (1.0 + 0.5 * al * dt), out=g)
+        v0[~self.free] = 0.0
+        g[~self.free] = 0.0
+        self._pending = (dt, self.steps)
+        return v0, g
+
+    def finish_step(self, dt):
+        """Commit the step begun by `begin_step(dt)` with the current `state.f_ext`: the same
+        update and energy bookkeeping as `step` (interface_work included), f_int(u_n) not
+        assembled again (collective)."""
+        if getattr(self, "_pending", None) != (dt, self.steps):
+            raise RuntimeError("finish_step: call begin_step(dt) with the same dt first")
+        self._pending = None
+        st = self.state
+        np.copyto(st.f_int, self._pred_fint)
+        # from here on the body of `step` after `self.internal_force()`, unchanged
+        f = self.f_grav + self.f_load + st.f_ext - st.f_int
+        a = self._a
+        np.multiply(f, self.inv_m, out=a)
+        al = self.damping
+        v = st.v
+        vn = self._vn
+        vprev = self._v_prev_half
+        if not self._started:
+            vn[:] = v
+            vprev[:] = 0.0
+            v += 0.5 * dt * (a - al * v)
+            self._started = True
+        else:
+            vprev[:] = v
+            v *= (1.0 - 0.5 * al * dt)
+            v += dt * a
+            v /= (1.0 + 0.5 * al * dt)
+            vn[:] = 0.5 * (vprev + v)
+        v[~self.free] = 0.0
+        vn[~self.free] = 0.0
+        half_du = 0.5 * dt * (vprev + v)
+        inc = st.comm.allreduce(np.array([np.dot(self.f_load, half_du), np.dot(st.f_ext, half_du),
+                                          np.dot(self.f_load, v), np.dot(st.f_ext, v)]))
+        self._work_inc = inc[:2]
+        self._work_tail = inc[2:] * 0.5 * dt
+        self.external_work += inc[0]
+        self.interface_work += inc[1]
+        if al > 0:
+            fd = al * st.m * vn
+            self._dissip_inc = st.sum(float(np.dot(fd, half_du)))
+            self._dissip_tail = st.sum(float(np.dot(fd, v))) * 0.5 * dt
+            self.dissipated += self._dissip_inc
+        else:
+            self._dissip_tail = 0.0
+        self._dt_last = dt
+        st.u += dt * v
+        for c in self.components:
+            hook = getattr(c, "after_step", None)
+            if hook is not None:
+                hook(dt)
+        self.time += dt
+        self.steps += 1
+    # == end of strong coupling block =======================================================
+
     # -- energy and reactions -------------------------------------------------------------
     def energies(self):
         """Energy terms [J] at the time of the last completed step's start (t_n).
