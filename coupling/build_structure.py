@@ -92,6 +92,35 @@ def cable_path(scene, groups, n_nodes, entry, where):
     return select_nodes(scene, groups, n_nodes, {"nodes": entry["nodes"]}, where)
 
 
+MR_KEYS = ("Ex", "Ey", "G", "nu_xy", "poisson_convention")
+_LOADED_LAW_FILES = set()
+
+
+def membrane_law(scene, m, where):
+    """Keyword arguments of Membrane for the entry's law (Münsch-Reinhardt from Ex.. or a named
+    law with law_params; a law_file registers user laws first)."""
+    from structure_fenicsx import material_laws
+    fname = scene["_file"]
+    if m["law_file"]:
+        import os
+        path = os.path.realpath(resolve_path(scene, m["law_file"], where + ".law_file"))
+        if path not in _LOADED_LAW_FILES:
+            try:
+                material_laws.load_file(path)
+            except Exception as e:  # a user's file: report any error as one line
+                raise SceneError(f"{fname}: {where}.law_file: {type(e).__name__}: {e}".splitlines()[0]) from None
+            _LOADED_LAW_FILES.add(path)
+    if m["law"] == "munsch_reinhardt" and m["law_params"] is None:
+        return {k: m[k] for k in MR_KEYS}
+    clash = [k for k in MR_KEYS if k in m["_given"]]
+    if clash:
+        raise SceneError(f"{fname}: {where}.{clash[0]}: give the law's parameters in law_params when law = {m['law']!r}")
+    if m["law"] not in material_laws.names("membrane"):
+        raise SceneError(f"{fname}: {where}.law: unknown membrane law {m['law']!r} "
+                         f"(known: {', '.join(material_laws.names('membrane'))})")
+    return {"law": m["law"], "law_params": dict(m["law_params"] or {})}
+
+
 def build_structure(scene, X, groups, comm):
     """Structure with every declared component, support, mass and load (not finalized)."""
     from structure_fenicsx.membrane import Membrane
@@ -108,9 +137,9 @@ def build_structure(scene, X, groups, comm):
         for i, m in enumerate(scene["membrane"]):
             cells = group_cells(scene, groups, m["group"], "triangle", f"[[membrane]] {i}.group")
             used[cells.ravel()] = True
-            s.add(Membrane(cells, thickness=m["thickness"], density=m["density"], Ex=m["Ex"], Ey=m["Ey"],
-                           G=m["G"], nu_xy=m["nu_xy"], poisson_convention=m["poisson_convention"],
-                           direction=m["direction"], prestress=m["prestress"], name=m["name"]))
+            s.add(Membrane(cells, thickness=m["thickness"], density=m["density"], direction=m["direction"],
+                           prestress=m["prestress"], name=m["name"], wrinkling=m["wrinkling"],
+                           **membrane_law(scene, m, f"[[membrane]] {i}")))
         for i, t in enumerate(scene["truss"]):
             cells = group_cells(scene, groups, t["group"], "line", f"[[truss]] {i}.group")
             used[cells.ravel()] = True

@@ -156,6 +156,10 @@ ARRAYS = {
                                   choices=("paper", "reference")),
         "direction": Key("vec3", [1.0, 0.0, 0.0], "-", "material x axis, projected on each element", nonzero_vec),
         "prestress": Key("vec3", [0.0, 0.0, 0.0], "Pa", "2nd PK prestress (S11, S22, S12) in the material frame"),
+        "law": Key("str", "munsch_reinhardt", "-", "membrane law by name (structure_fenicsx.material_laws: munsch_reinhardt, saint_venant_kirchhoff, neo_hookean, tension_only_orthotropic, or one registered by law_file); other than munsch_reinhardt, its parameters go in law_params and Ex..poisson_convention must not be given"),
+        "law_params": Key("params", None, "SI", "the law's parameters, e.g. { mu = 2e6 } (units as the law documents)"),
+        "law_file": Key("str", None, "-", "a Python file that registers user laws (material_laws.register), relative to the scene file"),
+        "wrinkling": Key("bool", False, "-", "tension-field modification: the minor principal stress is never negative (a wire net carries no compression)"),
     },
     "truss": {
         "name": Key("str", None, "-", "component name (default: truss<i>)"),
@@ -234,12 +238,15 @@ def _type_ok(kind, v):
         return isinstance(v, list) and all(isinstance(c, int) and not isinstance(c, bool) for c in v)
     if kind == "float_or_str":
         return isinstance(v, str) or (isinstance(v, num) and not isinstance(v, bool))
+    if kind == "params":
+        return isinstance(v, dict) and all(isinstance(x, (int, float, str)) and not isinstance(x, bool) for x in v.values())
     raise AssertionError(kind)
 
 
 KIND_TEXT = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
              "vec3": "a list of 3 numbers", "vec2": "a list of 2 numbers", "ints2": "a list of 2 integers",
-             "ints": "a list of integers", "float_or_str": "a number or \"auto\""}
+             "ints": "a list of integers", "float_or_str": "a number or \"auto\"",
+             "params": "a table of numbers (or strings)"}
 
 
 def _fill(where, schema, given, fname):
@@ -275,11 +282,13 @@ def _fill(where, schema, given, fname):
                 if err:
                     raise SceneError(f"{fname}: {where}.{k}: {err}")
             out[k] = v
+            out.setdefault("_given", set()).add(k)
         elif spec.default is REQUIRED:
             raise SceneError(f"{fname}: {where}.{k}: required key is missing")
         else:
             d = spec.default
             out[k] = list(d) if isinstance(d, list) else d
+    out.setdefault("_given", set())
     return out
 
 

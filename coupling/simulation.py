@@ -112,8 +112,12 @@ class Simulation:
             raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
         if self.interface is not None:
             limits["contact-net node"] = self._contact_node_dt()
+            # a net node in contact carries the membrane's and the contact's stiffness: their
+            # frequencies add in quadrature (omega^2 <= omega_s^2 + omega_c^2, Weyl)
+            limits["structure+contact"] = 1.0 / math.sqrt(1.0 / limits["structure"] ** 2 +
+                                                          1.0 / limits["contact-net node"] ** 2)
         # strong coupling treats the contact on the net implicitly: its node limit does not bind
-        binding = {k: v for k, v in limits.items() if not (strong and k == "contact-net node")}
+        binding = {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))}
         stable = min(binding.values()) if binding else math.inf
         self.dem_dt_recommended = None
         if self.dem is not None:

@@ -1,13 +1,16 @@
-"""A user-defined membrane law in a few lines of UFL, run on a net sagging under its weight.
+"""A user-defined membrane law in a few lines of UFL, run on the sphere-on-net scene.
 
-Run: .venv/bin/python demos/custom_material.py [--n 16] [--mu 2e6] [--static]
+Run: .venv/bin/python demos/custom_material.py [--mu 2e6] [--end 0.6]   (sphere on net, default)
+     .venv/bin/python demos/custom_material.py --sag [--n 16] [--mu 2e6] [--static]
 The law is an incompressible neo-Hookean membrane written here (not the built-in one) as a
 strain-energy density of the Green-Lagrange strain E in the material frame; the membrane
 derives stress (dpsi/dE) and nodal forces (ufl.derivative) from it. The scene: a 4 m square
 net, edges pinned, prestressed, sagging under gravity and a point load at the centre, relaxed
 to static equilibrium (kinetic damping, or Newton with `--static`); prints the sag and the
-support reactions, which must equal the weight plus the load. (A stand-in for the
-sphere-on-net scene, which will replace it.)
+support reactions, which must equal the weight plus the load.
+By default the script runs `demos/sphere_on_net.toml` with this law in place of the built-in
+Münsch-Reinhardt net (`run_sphere_on_net`), through the same scene machinery as `rockfall run`
+(a scene can also name a law file itself: see `demos/custom_material.toml`).
 """
 import argparse
 import logging
@@ -66,12 +69,33 @@ def run(n=16, mu=2e6, thickness=2e-3, density=1100.0, size=4.0, load=50.0, prest
                 reaction_z_N=float(R[2]), weight_plus_load_N=weight + load, dt=dt)
 
 
+def run_sphere_on_net(mu=2e6, end=0.6, divisions=16, out=None, extra=()):
+    """The sphere-on-net scene with the law above; returns the run summary."""
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    scene = os.path.join(os.path.dirname(os.path.abspath(__file__)), "sphere_on_net.toml")
+    sets = [f"time.end={end}", f"mesh.divisions=[{divisions},{divisions}]", "membrane.0.law=\"demo_neo_hookean\"",
+            f"membrane.0.law_params={{ mu = {mu} }}", "output.plots=false"] + list(extra)
+    sim = Simulation(load_scene(scene, sets), out=out or os.path.join("out", "custom_material"))
+    try:
+        return sim.run(progress=False)
+    finally:
+        sim.destroy()
+
+
 if __name__ == "__main__":
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--sag", action="store_true", help="the static sagging-net check instead of the sphere")
     p.add_argument("--n", type=int, default=16, help="squares per side (2 n^2 triangles)")
     p.add_argument("--mu", type=float, default=2e6, help="shear modulus [Pa]")
+    p.add_argument("--end", type=float, default=0.6, help="simulated time of the sphere-on-net run [s]")
     p.add_argument("--static", action="store_true", help="Newton (SNES) instead of dynamic relaxation")
     a = p.parse_args()
+    if not a.sag:
+        summ = run_sphere_on_net(a.mu, a.end, a.n)
+        for k in ("wall_time_s", "steps", "max_energy_balance_error", "final_positions", "max_net_displacement"):
+            print(f"{k:>26s}: {summ[k]}")
+        sys.exit(0)
     r = run(a.n, a.mu, static=a.static)
     for k, v in r.items():
         print(f"{k:>20s}: {v:.6g}" if isinstance(v, float) else f"{k:>20s}: {v}")

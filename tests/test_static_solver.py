@@ -113,3 +113,35 @@ def test_custom_material_demo():
         assert abs(r["reaction_z_N"] - r["weight_plus_load_N"]) <= 1e-3 * r["weight_plus_load_N"]
     assert soft["sag_m"] > 1.2 * stiff["sag_m"] > 0.05
     assert newton["sag_m"] == pytest.approx(soft["sag_m"], rel=1e-4)
+
+
+def test_custom_material_demo_on_the_sphere_on_net_scene(tmp_path):
+    """The demo's law runs the coupled scene; a net 25x softer than the SPIDER data (neo-Hookean
+    mu = 2e6 Pa, small-strain E = 6e6 Pa) deflects more under the same sphere than the
+    built-in Münsch-Reinhardt net."""
+    import runpy
+    demo = runpy.run_path(os.path.join(HERE, "..", "demos", "custom_material.py"))
+    soft = demo["run_sphere_on_net"](mu=2e6, end=0.35, divisions=8, out=str(tmp_path / "soft"),
+                                     extra=["output.xdmf=false"])
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    sc = load_scene(os.path.join(HERE, "..", "demos", "sphere_on_net.toml"),
+                    ["time.end=0.35", "mesh.divisions=[8,8]", "output.plots=false", "output.xdmf=false"])
+    sim = Simulation(sc, out=str(tmp_path / "mr"))
+    stiff = sim.run(progress=False)
+    sim.destroy()
+    assert soft["steps"] > 100 and soft["stopped"] is None
+    assert soft["max_net_displacement"] > 1.2 * stiff["max_net_displacement"]
+
+
+def test_scene_law_file_and_errors(tmp_path):
+    from coupling.scene import SceneError, load_scene
+    from coupling.simulation import Simulation
+    path = os.path.join(HERE, "..", "demos", "custom_material.toml")
+    sim = Simulation(load_scene(path, ["time.end=0.01", "mesh.divisions=[4,4]"]), out=None)
+    assert sim.structure.components[0].law.name == "user_neo_hookean"
+    sim.destroy()
+    with pytest.raises(SceneError, match="law_params when law"):
+        Simulation(load_scene(path, ["membrane.0.Ex=1e6"]), out=None)
+    with pytest.raises(SceneError, match="unknown membrane law 'nope'"):
+        Simulation(load_scene(path, ["membrane.0.law=\"nope\""]), out=None)
