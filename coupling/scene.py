@@ -89,6 +89,11 @@ TABLES = {
         "plots": Key("bool", True, "-", "write PNG plots at the end"),
         "progress": Key("bool", True, "-", "progress bar on a terminal"),
     },
+    "checks": {
+        "balance_warn": Key("float", 0.01, "-", "warn once when the relative energy balance error passes this", positive),
+        "balance_stop": Key("float", 0.10, "-", "stop the run (exit 3, outputs kept) when it passes this", positive),
+        "max_speed": Key("float", 500.0, "m/s", "stop when a rock or structure node moves faster (a blow-up)", positive),
+    },
     "coupling": {
         "scheme": Key("str", "weak", "-", "\"weak\": one pass per step; \"strong\": Gauss-Seidel iterations with Aitken relaxation",
                       choices=("weak", "strong")),

@@ -270,6 +270,7 @@ class Simulation:
             x_old, v_old = x_old.copy(), v_old.copy()
         f_avg = np.zeros((len(itf.nodes), 3)) if itf is not None else None
         step = 0
+        prev_cols, warned = None, []
         try:
             for step in range(self.n_steps):
                 t_n = step * dt
@@ -290,12 +291,11 @@ class Simulation:
                     err = (total - e0) / max(scale, 1e-30)
                     max_err = max(max_err, abs(err))
                     out.energy.row([t_n] + cols + [err])
+                    self._check_balance(err, cols, prev_cols, step, t_n, warned)
+                    prev_cols = cols
                     if s is not None:
                         U = s.displacement()
-                        if not np.isfinite(U).all():
-                            bad = int(np.nonzero(~np.isfinite(U).all(axis=1))[0][0])
-                            raise RunStopped(f"blow-up at step {step} (t = {t_n:.6g} s): structure node {bad} "
-                                             f"has a non-finite displacement (is dt = {dt:.3g} s too large?)")
+                        self._check_structure(U, s, step, t_n)
                         max_u = max(max_u, float(np.linalg.norm(U, axis=1).max()))
                         row = []
                         for c in s.components:
@@ -311,8 +311,8 @@ class Simulation:
                     if self.strong is None:
                         self._dem_advance(x_old, v_old, f_avg, dt, nsub)
                     dem_e = dem.energy_balance() if (step + 1) % every == 0 else dem_e
-                    if write and not np.isfinite(dem.pos).all():
-                        raise RunStopped(f"blow-up at step {step} (t = {t_n:.6g} s): a rock position is not finite")
+                    if write:
+                        self._check_rocks(step, t_n)
                 if bar is not None and step % 50 == 49:
                     bar.update(50)
                     bar.set_postfix_str(f"t={t_n + dt:.4f}s")
@@ -345,6 +345,51 @@ class Simulation:
         if stop is not None:
             raise RunStopped(stop)
         return summary
+
+    # -- run checks ---------------------------------------------------------------------
+    ENERGY_NAMES = ("kinetic_rocks", "kinetic_structure", "strain", "gravity_potential", "dissipated", "external_work")
+
+    def _check_balance(self, err, cols, prev, step, t, warned):
+        """Warn once past checks.balance_warn, stop past checks.balance_stop, naming the step and
+        the energy term that moved most since the previous output row."""
+        ch = self.scene["checks"]
+        if abs(err) < ch["balance_warn"] or prev is None:
+            return
+        k = int(np.argmax(np.abs(np.subtract(cols, prev))))
+        what = f"{self.ENERGY_NAMES[k]} changed most ({prev[k]:.4g} -> {cols[k]:.4g} J)"
+        if abs(err) >= ch["balance_stop"]:
+            raise RunStopped(f"energy balance error {err:+.3g} at step {step} (t = {t:.6g} s) exceeds "
+                             f"checks.balance_stop = {ch['balance_stop']:g}; {what}")
+        if not warned and self.rank == 0:
+            warned.append(step)
+            print(f"rockfall: warning: energy balance error {err:+.3g} at step {step} (t = {t:.6g} s) "
+                  f"exceeds checks.balance_warn = {ch['balance_warn']:g}; {what}", file=sys.stderr)
+
+    def _check_structure(self, U, s, step, t):
+        bad = ~np.isfinite(U).all(axis=1)
+        if bad.any():
+            node = int(np.nonzero(bad)[0][0])
+            comp = next((c.name for c in s.components if node in set(c.node_ids().tolist())), "?")
+            raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): node {node} of component {comp!r} has a "
+                             f"non-finite displacement (is dt = {self.dt:.3g} s too large?)")
+        vmax = self.scene["checks"]["max_speed"]
+        v = np.abs(s.state.v).reshape(-1, 3).max(axis=1) if s.state.n_owned else np.zeros(0)
+        fast = s.comm.allreduce(float(v.max(initial=0.0)))
+        if fast > vmax:
+            node = int(np.argmax(v) + s.state.node_range[0]) if len(v) and v.max() == fast else -1
+            raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): a structure node moves at {fast:.3g} m/s "
+                             f"> checks.max_speed = {vmax:g} m/s" + (f" (node {node})" if node >= 0 else ""))
+
+    def _check_rocks(self, step, t):
+        dem = self.dem
+        vmax = self.scene["checks"]["max_speed"]
+        for i, (_, _, name) in enumerate(dem.rocks):
+            if not (np.isfinite(dem.pos[i]).all() and np.isfinite(dem.vel[i]).all()):
+                raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): rock {name!r} has a non-finite state")
+            sp = float(np.linalg.norm(dem.vel[i]))
+            if sp > vmax:
+                raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): rock {name!r} moves at {sp:.3g} m/s "
+                                 f"> checks.max_speed = {vmax:g} m/s")
 
     def _dem_advance(self, x_old, v_old, f_avg, dt, nsub):
         """DEM from t_n to t_n+1 in nsub sub-steps; the net nodes move linearly in time."""
