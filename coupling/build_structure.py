@@ -42,7 +42,7 @@ def barrier_mesh(scene):
     from meshes.barrier import BarrierGeometry, build_barrier
     from meshes.gmsh_io import read_msh
     try:
-        geom = BarrierGeometry.from_dict(scene["barrier"])
+        geom = BarrierGeometry.from_dict({k: v for k, v in scene["barrier"].items() if not k.startswith("_")})
         geom.check()
     except ValueError as e:
         raise SceneError(f"{scene['_file']}: [barrier]: {e}") from None

@@ -134,92 +134,291 @@ def _log_ratio_limit(mode, mu, d, p):
 
 
 @njit(cache=True)
-def _u_phi(l, L, A, E, spre, nocomp, Nf):
-    if L <= 0.0:
-        return math.log(Nf), 0.0
+def _fric_u_phi(l, L, A, E, spre, g):
+    """Friction tension of a chain, P = max(N, 0) + g/L (L > 0), as (ln P, -d ln P/dL, P).
+
+    ``g/L`` is a "ghost" tension of order 1e-13 EA (g = 1e-13 EA L_ref,c): it makes P
+    strictly decreasing in L with P -> inf as L -> 0 and P -> 0 as L -> inf, so the
+    log-tension u = ln P is finite for slack chains, the convex problem of `_return_map`
+    is strictly convex and coercive, and L_c = 0 is a barrier (a chain is never drained to
+    zero rope).  It is far below any physical tension and does not enter the forces.
+    """
     lam = l / L
     S = spre + 0.5 * E * (lam * lam - 1.0)
-    if nocomp and S <= 0.0:
-        return math.log(Nf), 0.0
-    Nv = A * S * lam
-    if Nv <= Nf:
-        return math.log(Nf), 0.0
-    kv = A * (spre + 0.5 * E * (3.0 * lam * lam - 1.0)) * lam / L
-    return math.log(Nv), kv / Nv
+    P = g / L
+    dP = g / (L * L)
+    if S > 0.0:
+        P += A * S * lam
+        dP += A * (spre + 0.5 * E * (3.0 * lam * lam - 1.0)) * lam / L
+    return math.log(P), dP / P, P
 
 
 @njit(cache=True)
-def _cd_solve(lc, L0, delta, beta, A, E, spre, nocomp, Nf, tol, maxsweep):
-    m = delta.shape[0]
-    for sweep in range(maxsweep):
-        worst = 0.0
-        for jj in range(m):
-            k = jj if sweep % 2 == 0 else m - 1 - jj
-            a = L0[k] - (delta[k - 1] if k > 0 else 0.0)          # L_k = a + D
-            b = L0[k + 1] + (delta[k + 1] if k + 1 < m else 0.0)  # L_{k+1} = b - D
-            bk = beta[k]
-            u1, p1 = _u_phi(lc[k], a, A, E, spre, nocomp, Nf)
-            u2, p2 = _u_phi(lc[k + 1], b, A, E, spre, nocomp, Nf)
-            h0 = u1 - u2
-            if bk == math.inf or abs(h0) <= bk:
-                newd = 0.0
-            else:
-                if h0 > bk:
-                    tgt = bk
-                    lo = 0.0
-                    hi = b * (1.0 - 1e-15)
-                else:
-                    tgt = -bk
-                    lo = -a * (1.0 - 1e-15)
-                    hi = 0.0
-                # F(D) = u_k - u_{k+1} decreasing in D; find F = tgt in [lo, hi]
-                D = delta[k]
-                if not (lo < D < hi):
-                    D = 0.5 * (lo + hi)
-                for _ in range(200):
-                    uu1, pp1 = _u_phi(lc[k], a + D, A, E, spre, nocomp, Nf)
-                    uu2, pp2 = _u_phi(lc[k + 1], b - D, A, E, spre, nocomp, Nf)
-                    f = uu1 - uu2 - tgt
-                    if abs(f) <= 0.1 * tol:
-                        break
-                    if f > 0.0:
-                        lo = D
-                    else:
-                        hi = D
-                    dfd = -(pp1 + pp2)
-                    Dn = D - f / dfd if dfd < 0.0 else 0.5 * (lo + hi)
-                    if not (lo < Dn < hi):
-                        Dn = 0.5 * (lo + hi)
-                    if hi - lo <= 1e-16 * (abs(lo) + abs(hi)):
-                        break
-                    D = Dn
-                newd = D
-            ch = abs(newd - delta[k]) * (p1 + p2)
-            if ch > worst:
-                worst = ch
-            delta[k] = newd
-        if worst <= tol:
-            return True
-    return False
+def _fric_inverse(l, u, A, E, spre, g):
+    """Inverse of `_fric_u_phi`: the unstretched length L > 0 with ln P(L) = u, and dL/du.
+
+    With y = 1/L: P = max(a1 y + a3 y^3, 0) + g y, a1 = A (S_pre - E/2) l, a3 = A E l^3/2,
+    strictly increasing in y; the taut branch is solved by Newton from an upper bound
+    (convex increasing: monotone convergence)."""
+    T = math.exp(u)
+    a3 = 0.5 * A * E * l * l * l
+    if a3 <= 0.0:                              # zero-length chain: only the ghost
+        L = g / T
+        return L, -L
+    r = 1.0 - 2.0 * spre / E
+    if r > 0.0:
+        # slack below y_s = sqrt(r)/l; taut branch in z = y - y_s >= 0 (no cancellation):
+        # N = a3 (y_s + z) z (2 y_s + z) = a3 (2 y_s^2 z + 3 y_s z^2 + z^3)
+        ys = math.sqrt(r) / l
+        if T <= g * ys:
+            L = g / T
+            return L, -L
+        z = (T / a3) ** (1.0 / 3.0)
+        z2 = T / (2.0 * a3 * ys * ys)
+        if z2 < z:
+            z = z2                             # q(z) >= 0: Newton converges from above
+        for _ in range(200):
+            q = a3 * z * (2.0 * ys * ys + z * (3.0 * ys + z)) + g * (ys + z) - T
+            if q <= 0.0:
+                break
+            dq = a3 * (2.0 * ys * ys + z * (6.0 * ys + 3.0 * z)) + g
+            dz = q / dq
+            if not (dz > 1e-16 * z):
+                break
+            z -= dz
+        dq = a3 * (2.0 * ys * ys + z * (6.0 * ys + 3.0 * z)) + g
+        y = ys + z
+    else:
+        # never slack (S_pre >= E/2): P = a1 y + a3 y^3 + g y with a1 >= 0
+        b1 = A * (spre - 0.5 * E) * l + g
+        y = (T / a3) ** (1.0 / 3.0)
+        if T / b1 < y:
+            y = T / b1
+        for _ in range(200):
+            q = a3 * y * y * y + b1 * y - T
+            if q <= 0.0:
+                break
+            dq = 3.0 * a3 * y * y + b1
+            dy = q / dq
+            if not (dy > 1e-16 * y):
+                break
+            y -= dy
+        dq = 3.0 * a3 * y * y + b1
+    L = 1.0 / y
+    return L, -(L * L) * T / dq
+
+
+@njit(cache=True)
+def _kkt(Lc, lc, delta, beta, A, E, spre, gch, res, nres, u, phi, P, hh):
+    """Largest violation of the friction law (in log-tension units) of the transfers delta
+    at the chain lengths Lc, beyond what round-off resolves: a node's violation v counts
+    only above (phi_a + phi_b) res + nres (1/P_a + 1/P_b), res = the round-off of an
+    unstretched length, nres = that of a tension computed from a strain (ln P cannot be
+    resolved better at a nearly slack or a drained chain, where phi = -d ln P/dL or 1/P
+    is huge); inf if some L_c is not positive and finite."""
+    C = Lc.shape[0]
+    for c in range(C):
+        if not (Lc[c] > 0.0 and Lc[c] < math.inf):
+            return math.inf
+        uc, pc, Pc = _fric_u_phi(lc[c], Lc[c], A, E, spre, gch[c])
+        u[c] = uc
+        phi[c] = pc
+        P[c] = Pc
+    worst = 0.0
+    for k in range(C - 1):
+        h = u[k] - u[k + 1]
+        hh[k] = h
+        bk = beta[k]
+        if bk == math.inf:
+            if delta[k] != 0.0:
+                return math.inf
+            continue
+        if delta[k] == 0.0:
+            v = abs(h) - bk
+        elif delta[k] > 0.0:
+            v = abs(h - bk)
+        else:
+            v = abs(h + bk)
+        v -= (phi[k] + phi[k + 1]) * res + nres * (1.0 / P[k] + 1.0 / P[k + 1])
+        if v > worst:
+            worst = v
+    return worst
+
+
+@njit(cache=True)
+def _dp_eval(k, u, lc, L0, beta, vstar, A, E, spre, gch):
+    """Derivative D_k(u) of the DP message of chain k (and dD/du < 0, length scale)."""
+    f = 0.0
+    df = 0.0
+    sc = 0.0
+    j = k
+    w = u
+    while True:
+        L, dL = _fric_inverse(lc[j], w, A, E, spre, gch[j])
+        f += L - L0[j]
+        df += dL
+        sc += L + L0[j]
+        if j == 0:
+            break
+        b = beta[j - 1]
+        if b == math.inf:
+            break
+        if w + b < vstar[j - 1]:
+            w = w + b
+        elif w - b > vstar[j - 1]:
+            w = w - b
+        else:
+            break
+        j -= 1
+    return f, df, sc
+
+
+@njit(cache=True)
+def _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, uu, slip, delta, Lam, wgt):
+    """Exact dynamic programming on the dual of the return-mapping problem (guaranteed).
+
+    Dual: maximise sum_c g_c(u_c), g_c' = Lam_c(u_c) - L0_c (Lam_c the inverse of the
+    friction tension law, strictly decreasing), subject to |u_k - u_{k+1}| <= beta_k.  On a
+    path this is solved by a forward pass of 1-D concave messages (the maximiser v*_k of
+    message k is the root of a monotone function: bracketing + safeguarded Newton) and a
+    backward pass u_k = clip(v*_k, u_{k+1} - beta_k, u_{k+1} + beta_k).  Primal recovery:
+    L_c = Lam_c(u_c), stick (delta_k = 0) where the clip is inactive, transfers by
+    cumulative sums.  Returns False only if a root could not be bracketed."""
+    C = L0.shape[0]
+    m = C - 1
+    ok = True
+    for k in range(C):
+        u0, _, _ = _fric_u_phi(lc[k], L0[k], A, E, spre, gch[k])
+        f, df, sc = _dp_eval(k, u0, lc, L0, beta, vstar, A, E, spre, gch)
+        if f == 0.0:
+            vstar[k] = u0
+            continue
+        # bracket [lo, hi] with D(lo) > 0 > D(hi) (D decreasing)
+        step = 1.0
+        if f > 0.0:
+            lo = u0
+            hi = u0 + step
+            while True:
+                if hi > 700.0:
+                    hi = 700.0
+                fh, dfh, sch = _dp_eval(k, hi, lc, L0, beta, vstar, A, E, spre, gch)
+                if fh <= 0.0 or hi >= 700.0:
+                    break
+                lo = hi
+                step *= 2.0
+                hi = u0 + step
+            if fh > 0.0:
+                ok = False
+            u, f, df = hi, fh, dfh
+        else:
+            hi = u0
+            lo = u0 - step
+            while True:
+                if lo < -700.0:
+                    lo = -700.0
+                fl, dfl, scl = _dp_eval(k, lo, lc, L0, beta, vstar, A, E, spre, gch)
+                if fl >= 0.0 or lo <= -700.0:
+                    break
+                hi = lo
+                step *= 2.0
+                lo = u0 - step
+            if fl < 0.0:
+                ok = False
+            u, f, df = lo, fl, dfl
+        fold = math.inf
+        for _ in range(300):
+            if f == 0.0 or hi - lo <= 4e-16 * (1.0 + abs(u)):
+                break
+            un = u - f / df if df < 0.0 else 0.5 * (lo + hi)
+            if not (lo < un < hi) or abs(f) > 0.5 * fold:
+                un = 0.5 * (lo + hi)
+            fold = abs(f)
+            u = un
+            f, df, sc = _dp_eval(k, u, lc, L0, beta, vstar, A, E, spre, gch)
+            if f > 0.0:
+                lo = u
+            elif f < 0.0:
+                hi = u
+            if abs(f) <= 1e-16 * sc:
+                break
+        vstar[k] = u
+    uu[C - 1] = vstar[C - 1]
+    for k in range(m - 1, -1, -1):
+        b = beta[k]
+        if uu[k + 1] + b < vstar[k]:
+            uu[k] = uu[k + 1] + b
+            slip[k] = 1
+        elif uu[k + 1] - b > vstar[k]:
+            uu[k] = uu[k + 1] - b
+            slip[k] = -1
+        else:
+            uu[k] = vstar[k]
+            slip[k] = 0
+    # primal recovery; the root residual of each group of chains joined by slipping
+    # nodes is spread in proportion to -dL/du (a common shift of its log-tensions)
+    for c in range(C):
+        L, dL = _fric_inverse(lc[c], uu[c], A, E, spre, gch[c])
+        Lam[c] = L
+        wgt[c] = -dL
+    a = 0
+    for c in range(C):
+        if c == C - 1 or slip[c] == 0:          # group a..c ends at chain c
+            R = 0.0
+            W = 0.0
+            for j in range(a, c + 1):
+                R += Lam[j] - L0[j]
+                W += wgt[j]
+            if W > 0.0:
+                for j in range(a, c + 1):
+                    Lam[j] -= R * (wgt[j] / W)
+            a = c + 1
+    acc = 0.0
+    for k in range(m):
+        acc += Lam[k] - L0[k]
+        if slip[k] != 0 and acc * slip[k] > 0.0:
+            delta[k] = acc
+        else:
+            delta[k] = 0.0
+            acc = 0.0
+    return ok
+
+
+@njit(cache=True)
+def _set_L(L0, delta, Lc):
+    C = L0.shape[0]
+    m = C - 1
+    for c in range(C):
+        v = L0[c]
+        if c < m:
+            v += delta[c]
+        if c > 0:
+            v -= delta[c - 1]
+        Lc[c] = v
 
 
 @njit(cache=True)
 def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, maxit,
                 d, ls, lc, N, kap, L0, delta, beta, u, phi, ta, tb, tc, td, state, warm,
-                maxsweep, hh, prop, nfull):
-    """Simultaneous return mapping of all friction nodes (active-set Newton).
+                gch, hh, prop, nfull, P, vstar, slip):
+    """Simultaneous return mapping of all friction nodes (active-set Newton, DP fallback).
 
     Unknown delta[k]: unstretched rope moved through friction node k from chain k+1 into
     chain k in this update (k = 0..m-1, m = C-1); L_c = L0_c + delta_c - delta_{c-1}.
-    With u_c = ln N_c and beta_k from _log_ratio_limit, per node:
+    With u_c = ln P_c (P_c = max(N_c, 0) + g_c/L_c, see `_fric_u_phi`) and beta_k from
+    _log_ratio_limit, per node:
         stick   delta_k = 0  and  |u_k - u_{k+1}| <= beta_k
         slip    delta_k > 0  and  u_k - u_{k+1} = beta_k   (rope moves into chain k)
                 delta_k < 0  and  u_{k+1} - u_k = beta_k.
-    These are the optimality conditions of the strictly convex problem
-        min  sum_c Phi_c(L_c) + sum_k beta_k |delta_k|,   Phi_c' = -ln N_c (increasing),
-    so the solution is unique and independent of the node numbering.  Its Hessian is a
-    tridiagonal M-matrix; a primal-dual active-set (semismooth Newton) method solves it.
-    Returns (dissipated energy, friction work estimate, iterations, converged).
+    These are the optimality conditions of the strictly convex, coercive problem
+        min  sum_c Phi_c(L_c) + sum_k beta_k |delta_k|,   Phi_c' = -u_c (increasing),
+    (Phi_c' -> -inf as L_c -> 0: a barrier), so the solution is unique, has L_c > 0, and is
+    independent of the node numbering.  Its Hessian is a tridiagonal M-matrix; a primal-dual
+    active-set (semismooth Newton) method solves it.  The iterate is accepted only if it
+    passes the full KKT check (`_kkt`); otherwise the exact dual dynamic programming
+    `_dp_solve` is used, and if even that is not accepted the previous committed state is
+    kept (no transfer).
+    Returns (dissipated energy, friction work, iterations, converged); iterations is
+    + 1e6 if the DP fallback ran, + 2e6 if the previous state was kept.
     Lc is overwritten with the new state; state[k] in {-1, 0, +1}.
     """
     C = Lc.shape[0]
@@ -228,9 +427,11 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
     _chain_lengths(ls, seg_chain, lc)
     if m == 0:
         return 0.0, 0.0, 0, True
-    EA = E * A
-    Nf = 1e-13 * EA          # tension floor of the log formulation (slack = below it)
-    uf = math.log(Nf)
+    Ltot = 0.0
+    for c in range(C):
+        Ltot += abs(Lc[c])
+    res = 1e-15 * Ltot          # round-off of an unstretched chain length
+    nres = 1e-15 * E * A        # round-off of a tension from a strain
     for k in range(m):
         beta[k] = _log_ratio_limit(mode, fmu[k], d, fnode[k])
         delta[k] = 0.0
@@ -241,40 +442,12 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
     converged = False
     it = 0
     for it in range(maxit + 1):
-        for c in range(C):
-            v = L0[c]
-            if c < m:
-                v += delta[c]
-            if c > 0:
-                v -= delta[c - 1]
-            Lc[c] = v
-        _chain_tensions(lc, Lc, A, E, spre, nocomp, N, kap)
-        for c in range(C):
-            if N[c] > Nf:
-                u[c] = math.log(N[c])
-                phi[c] = kap[c] / N[c]
-            else:
-                u[c] = uf
-                phi[c] = 0.0
-        # KKT check of the current iterate (independent of the active-set bookkeeping)
-        kkt = 0.0
-        for k in range(m):
-            h = u[k] - u[k + 1]
-            hh[k] = h
-            if phi[k] + phi[k + 1] <= 0.0 or beta[k] == math.inf:
-                continue
-            if delta[k] == 0.0:
-                v = abs(h) - beta[k]
-            elif delta[k] > 0.0:
-                v = abs(h - beta[k])
-            else:
-                v = abs(h + beta[k])
-            if v > kkt:
-                kkt = v
+        _set_L(L0, delta, Lc)
+        kkt = _kkt(Lc, lc, delta, beta, A, E, spre, gch, res, nres, u, phi, P, hh)
         if kkt <= tol:
             converged = True
             break
-        if it == maxit:
+        if it == maxit or not (kkt < math.inf):
             break
         # active-set proposal (primal-dual rule); after a few iterations only the most
         # violating change is applied per iteration (prevents cycling)
@@ -285,7 +458,7 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
             pp = phi[k] + phi[k + 1]
             bk = beta[k]
             st = state[k]
-            if pp > 0.0 and bk != math.inf:
+            if bk != math.inf:
                 if warm and it == 0:
                     st = state[k]   # warm start: previous step's slip pattern
                 else:
@@ -298,7 +471,7 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
                         st = 0
                     if st * state[k] < 0:
                         st = 0      # a reversal passes through stick
-            elif bk == math.inf:
+            else:
                 st = 0
             prop[k] = st
             if st != state[k]:
@@ -317,13 +490,7 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
             pp = phi[k] + phi[k + 1]
             bk = beta[k]
             st = state[k]
-            if pp <= 0.0:
-                # both sides slack: no driving force, transfer undetermined -> frozen
-                ta[k] = 0.0
-                tb[k] = 1.0
-                tc[k] = 0.0
-                td[k] = 0.0
-            elif st == 0:
+            if st == 0:
                 ta[k] = 0.0
                 tb[k] = 1.0
                 tc[k] = 0.0
@@ -336,17 +503,19 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
                 tb[k] = pp
                 tc[k] = -phi[k + 1]
                 td[k] = st * rho
-        # Thomas algorithm; a (near) zero pivot means an undetermined transfer: freeze it
+        # Thomas algorithm (M-matrix: no pivoting needed); a degenerate pivot -> fallback
+        bad = False
         for k in range(m):
             sc = abs(ta[k]) + abs(tb[k]) + abs(tc[k])
             if k > 0:
                 w = ta[k] / tb[k - 1]
                 tb[k] -= w * tc[k - 1]
                 td[k] -= w * td[k - 1]
-            if abs(tb[k]) <= 1e-14 * sc:
-                tb[k] = 1.0
-                tc[k] = 0.0
-                td[k] = 0.0
+            if not (abs(tb[k]) > 1e-300 * sc):
+                bad = True
+                break
+        if bad:
+            break
         td[m - 1] /= tb[m - 1]
         for k in range(m - 2, -1, -1):
             td[k] = (td[k] - tc[k] * td[k + 1]) / tb[k]
@@ -358,31 +527,35 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
                 dv += td[c]
             if c > 0:
                 dv -= td[c - 1]
-            if dv < 0.0 and Lc[c] + alpha * dv <= 0.0:
+            if dv < 0.0 and Lc[c] + alpha * dv <= 0.5 * Lc[c]:
                 alpha = 0.5 * Lc[c] / (-dv)
             du = abs(phi[c] * dv)
             if du * alpha > 3.0:
                 alpha = 3.0 / du
+        if not (alpha > 0.0):
+            break
         for k in range(m):
             if state[k] == 0 and alpha == 1.0:
                 delta[k] = 0.0
             else:
                 delta[k] += alpha * td[k]
     if not converged:
-        # fallback: symmetric nonlinear Gauss-Seidel (exact coordinate minimisation of the
-        # same strictly convex problem); converges to the same unique solution.
-        converged = _cd_solve(lc, L0, delta, beta, A, E, spre, nocomp, Nf, tol, maxsweep)
+        # fallback: exact dual dynamic programming (same unique solution)
+        _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, u, slip, delta, N, kap)
         it += 1000000
-        for k in range(m):
-            state[k] = 1 if delta[k] > 0.0 else (-1 if delta[k] < 0.0 else 0)
+        _set_L(L0, delta, Lc)
+        kkt = _kkt(Lc, lc, delta, beta, A, E, spre, gch, res, nres, u, phi, P, hh)
+        if kkt <= tol:
+            converged = True
+        elif not (kkt <= 1e-6):
+            # not acceptable (cannot happen in exact arithmetic): keep the committed state
+            for k in range(m):
+                delta[k] = 0.0
+            it += 1000000
+    for k in range(m):
+        state[k] = 1 if delta[k] > 0.0 else (-1 if delta[k] < 0.0 else 0)
     # committed state and energy bookkeeping
-    for c in range(C):
-        v = L0[c]
-        if c < m:
-            v += delta[c]
-        if c > 0:
-            v -= delta[c - 1]
-        Lc[c] = v
+    _set_L(L0, delta, Lc)
     _chain_tensions(lc, Lc, A, E, spre, nocomp, N, kap)
     diss = 0.0
     for c in range(C):
@@ -581,6 +754,12 @@ class SlidingCable:
         self._state = np.zeros(m, dtype=np.int64)
         self._prop = np.zeros(m, dtype=np.int64)
         self._hh = np.zeros(m)
+        self._P = np.zeros(C)
+        self._vstar = np.zeros(C)
+        self._slip = np.zeros(max(m, 0), dtype=np.int64)
+        # ghost tension g_c / L_c of the friction law (see _fric_u_phi): 1e-13 EA at the
+        # reference distribution of the rope over the chains
+        self._gch = 1e-13 * self.E * self.A * self._Lc.copy()
         self.n_full_pdas = 8
         self._slip_total = np.zeros(m)
         self.dissipated_energy = 0.0
@@ -588,6 +767,7 @@ class SlidingCable:
         self.last_iterations = 0
         self.n_not_converged = 0
         self.n_fallback = 0
+        self.n_kept_state = 0
 
     # ---------------------------------------------------------------- state access
     @property
@@ -662,12 +842,14 @@ class SlidingCable:
             self.E, self.prestress, self.no_compression, self.tol, self.max_iter,
             self._d, self._ls, self._lc, self._N, self._kap, self._L0, self._delta,
             self._beta, self._u, self._phi, self._ta, self._tb, self._tc, self._td,
-            self._state, self._warm, self.max_sweeps,
-            self._hh, self._prop, self.n_full_pdas)
+            self._state, self._warm, self._gch,
+            self._hh, self._prop, self.n_full_pdas, self._P, self._vstar, self._slip)
         self._warm = True
         self.last_iterations = it
         if it >= 1000000:
             self.n_fallback += 1
+        if it >= 2000000:
+            self.n_kept_state += 1
         if not conv:
             self.n_not_converged += 1
         self._slip_total += self._delta

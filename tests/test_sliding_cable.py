@@ -334,3 +334,182 @@ def test_stable_dt_bounds_true_eigenvalue(mu):
     if mu > 0:   # stuck segments are much stiffer than the rank-one frictionless cable
         cab0 = SlidingCable(X, E_R, A_R, RHO, unstretched_length=cab.L)
         assert cab0.stable_dt(X, m, fixed) > 2 * dt
+
+
+# ----------------------------------------------------------------- robustness (slack, rollers,
+# large motions): the committed friction state must stay physical for ANY positions
+def _check_physical(cab, x, L, mu_tol=1e-7, n_tol=1e-4):
+    """L_c > 0, rope conserved, and the friction law at every friction node in true
+    tensions (ghost allowance n_tol [N]): stick within the limit, slip at the limit."""
+    Lc = cab.chain_unstretched_lengths
+    assert np.all(np.isfinite(Lc)) and np.all(Lc > 0.0), Lc
+    assert Lc.sum() == pytest.approx(L, rel=1e-13)
+    N = cab.tension(x)
+    assert np.all(np.isfinite(N)) and np.all(N >= 0.0)
+    d = np.diff(x, axis=0)
+    ls = np.linalg.norm(d, axis=1)
+    e = np.where(ls[:, None] > 0, d / np.where(ls > 0, ls, 1.0)[:, None], 0.0)
+    lc = np.bincount(cab._seg_chain, weights=ls, minlength=cab.n_chains)
+    for k, p in enumerate(cab.friction_nodes):
+        if lc[k] == 0.0 or lc[k + 1] == 0.0:
+            continue        # a chain of coincident nodes holds no tension: law undefined
+        Na, Nb = N[p - 1], N[p]
+        s = 0.5 * np.linalg.norm(e[p - 1] - e[p])
+        lim = cab.mu[p - 1] * (Na + Nb) * s
+        assert abs(Na - Nb) <= lim * (1 + mu_tol) + n_tol, (k, Na, Nb, lim)
+        if cab.slip_state[k] > 0:          # rope moved into the lower side: Na is higher
+            assert Na - Nb >= lim * (1 - mu_tol) - n_tol, (k, Na, Nb, lim)
+        elif cab.slip_state[k] < 0:
+            assert Nb - Na >= lim * (1 - mu_tol) - n_tol, (k, Na, Nb, lim)
+    return N
+
+
+def _bend(phi=math.radians(60)):
+    ea = np.array([1.0, 0, 0])
+    eb = np.array([math.cos(phi), math.sin(phi), 0])
+    return ea, eb, np.array([-ea, [0, 0, 0], eb])
+
+
+@pytest.mark.parametrize("spre", [0.0, 2e7])
+def test_slack_rope_over_friction_node_one_side_loaded(spre):
+    """Rope exactly unstrained (slack under no_compression when spre = 0): pulling one
+    end tightens side a only; a slack side b cannot hold any tension difference, so rope
+    passes from b to a until the law holds with both sides taut."""
+    mu = 0.25
+    ea, eb, X = _bend()
+    s = math.sin(math.radians(30))
+    cab = SlidingCable(X, E_R, A_R, RHO, prestress=spre, mu=mu, unstretched_length=2.0)
+    x = X.copy()
+    x[0] -= 1e-3 * ea
+    cab.update(x, 1e-5)
+    assert cab.n_not_converged == 0
+    Na, Nb = _check_physical(cab, x, 2.0)
+    assert Nb > 0.0 and Na > Nb                          # b was pulled taut
+    assert Na - Nb == pytest.approx(mu * (Na + Nb) * s, rel=1e-8)
+    assert cab.chain_unstretched_lengths[1] < 1.0        # b gave rope to a
+    # a lot of slack on side b (its end moved towards the node): both end up slack, the
+    # rope that passes does not go negative
+    x[2] = 0.5 * eb
+    x[0] -= 1e-3 * ea
+    cab.update(x, 1e-5)
+    Na, Nb = _check_physical(cab, x, 2.0)
+    if spre == 0.0:
+        assert Na < 1e-4 and Nb == 0.0
+
+
+def test_rope_pulled_through_fixed_roller_between_fixed_nodes():
+    """anchor -> roller (both fixed: that chain's length never changes) -> free end pulled
+    away in large steps, starting unstrained (slack): rope must pass the roller from the
+    fixed-fixed chain, its unstretched length shrinking but staying positive."""
+    mu = 0.25
+    X = np.array([[0.0, 0, 0], [5.0, 0, 0], [5.0, -2.0, 0]])
+    L = 7.0
+    cab = SlidingCable(X, E_R, A_R, RHO, mu=mu, unstretched_length=L)
+    x = X.copy()
+    s = math.sin(math.pi / 4)
+    for k in range(60):
+        x[2, 1] = -2.0 - 2e-4 * (k + 1) ** 2          # growing steps, up to 0.7 m
+        cab.update(x, 1e-5)
+        N0, N1 = _check_physical(cab, x, L)
+        if N1 > 0:
+            assert N1 - N0 == pytest.approx(mu * (N0 + N1) * s, rel=1e-7)
+        assert cab.chain_unstretched_lengths[0] < 5.0
+    assert cab.n_not_converged == 0
+    # and back: unload to slack, then reload: still physical
+    for k in range(20):
+        x[2, 1] = -2.0 + 0.05 * k * (-1) ** k
+        cab.update(x, 1e-5)
+        _check_physical(cab, x, L)
+
+
+def _random_history(n, nsteps, seed, scale, spre=0.0):
+    rng = np.random.default_rng(seed)
+    X = np.zeros((n, 3)); X[:, 0] = np.linspace(0, n - 1, n)
+    X[1:-1, 1] = -0.3 * rng.random(n - 2)
+    mu = rng.uniform(0.05, 0.5, n - 2)
+    mu[rng.random(n - 2) < 0.2] = 0.0                  # some frictionless nodes
+    L = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    xs = []
+    for k in range(nsteps):
+        x = X + scale * rng.standard_normal(X.shape) * rng.random()
+        if k % 7 == 3:                                 # coincident consecutive nodes
+            j = rng.integers(0, n - 1)
+            x[j + 1] = x[j]
+        if k % 11 == 5:                                # stretched hard on one side
+            x[-1, 0] += 0.05 * rng.random()
+        xs.append(x)
+    return X, mu, L, xs
+
+
+@pytest.mark.parametrize("spre", [0.0, 2e7])
+def test_random_large_motions_physical_and_order_independent(spre):
+    n = 14
+    X, mu, L, xs = _random_history(n, 300, 11, 0.15, spre)
+    a = SlidingCable(X, E_R, A_R, RHO, prestress=spre, mu=mu, unstretched_length=L)
+    b = SlidingCable(X[::-1].copy(), E_R, A_R, RHO, prestress=spre, mu=mu[::-1].copy(),
+                     unstretched_length=L)
+    for x in xs:
+        a.update(x, 1e-5)
+        xr = x[::-1].copy()
+        b.update(xr, 1e-5)
+        Na = _check_physical(a, x, L)
+        Nb = _check_physical(b, xr, L)
+        assert np.allclose(Na, Nb[::-1], rtol=1e-6, atol=1e-3)
+        assert np.allclose(a.chain_unstretched_lengths, b.chain_unstretched_lengths[::-1],
+                           rtol=1e-9, atol=1e-12 * L)
+    assert np.any(a.slipped_material != 0)
+    assert a.n_kept_state == 0 and b.n_kept_state == 0
+
+
+@pytest.mark.parametrize("spre,amp", [(0.0, 1e-5), (0.0, 1e-4), (2e7, 1e-4)])
+def test_nearly_slack_rope_with_roller_jittering(spre, amp):
+    """A rope starting exactly unstrained (spre = 0: slack, all tensions 0) or prestressed,
+    fixed anchor -> fixed roller -> 10 nodes whose positions jump by ~amp every step, so
+    chains go slack and taut in every pattern (the barrier's dead-load relaxation): every
+    committed state physical, the law holding, the same for the reversed path."""
+    rng = np.random.default_rng(4)
+    n = 12
+    X = np.zeros((n, 3)); X[:, 0] = np.arange(n); X[1:-1, 1] = -0.1 * (np.arange(1, n - 1) % 2)
+    X[0] = [1.0, 2.0, 0.0]
+    L = np.linalg.norm(np.diff(X, axis=0), axis=1).sum()
+    a = SlidingCable(X, E_R, A_R, RHO, prestress=spre, mu=0.25, unstretched_length=L)
+    b = SlidingCable(X[::-1].copy(), E_R, A_R, RHO, prestress=spre, mu=0.25,
+                     unstretched_length=L)
+    for k in range(100):
+        x = X.copy()
+        x[2:-1] += amp * rng.standard_normal((n - 3, 3))
+        a.update(x, 1e-5)
+        b.update(x[::-1].copy(), 1e-5)
+        Na = _check_physical(a, x, L)
+        Nb = _check_physical(b, x[::-1].copy(), L)
+        assert np.allclose(Na, Nb[::-1], rtol=1e-7, atol=1e-4)
+    assert a.n_not_converged == 0 and b.n_not_converged == 0
+    assert a.n_kept_state == 0
+
+
+# ----------------------------------------------------------------- the attenuator barrier
+@pytest.mark.parametrize("spre", [0.0, 2e7])
+def test_barrier_dead_load_relaxation_with_friction(spre):
+    """demos/t092.toml, coarse net: the top rope (anchor -> fixed roller -> post head ->
+    net edge -> post heads -> anchor, mu 0.25) starts slack (spre = 0) or prestressed; the
+    dead-load dynamic relaxation used to break the friction state (negative unstretched
+    lengths, zero tension).  It must converge, with a physical state obeying the law."""
+    import os
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    from structure_fenicsx.dynamic_relaxation import relax
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    sc = load_scene(os.path.join(root, "demos", "t092.toml"),
+                    ["barrier.mesh_size=1.0", f"sliding_cable.0.prestress={spre}"])
+    sim = Simulation(sc, out=None)
+    s = sim.structure
+    comp = [c for c in s.components if c.name == "top_rope"][0]
+    cab = comp.cable
+    dt = 0.8 * sim.limits["structure"]
+    ok, steps, res = relax(s, dt, tol=1e-5, max_steps=120000, check_every=500)
+    assert ok, (steps, res)
+    comp.pull_displacement()
+    N = _check_physical(cab, comp.x, cab.L, mu_tol=1e-6, n_tol=1e-3)
+    assert N.min() > 100.0                      # taut all along, no collapse
+    assert cab.n_not_converged == 0 and cab.n_kept_state == 0
+    s.destroy()
