@@ -111,24 +111,22 @@ class DemSystem:
         return len(self.planes) - 1
 
     def add_triangle_set(self, nodes, triangles, material, velocities=None, moving=True,
-                         name=None, skin=None, coplanar_angle_deg=10.0):
+                         name=None, skin=None):
         """Add a triangle set (the net: moving=True; a rigid wall: moving=False); returns its
         index for set_triangle_nodes / triangle_node_forces.  nodes (n,3) m, triangles (m,3)
         node ids, material: ContactMaterial of the surface, velocities (n,3) m/s, skin (m):
-        Verlet skin (default 0.3 x largest sphere radius), coplanar_angle_deg: neighbouring
-        faces closer in angle count as one smooth surface (see dem.triangle_contact)."""
+        Verlet skin (default 0.3 x largest sphere radius).  Contacts follow the continuous
+        contact potential of dem.triangle_contact (each physical contact once)."""
         ts = TriangleSet(nodes, triangles, material, velocities=velocities, moving=moving,
-                         name=name or f"triangle set {len(self.triangle_sets)}", skin=skin,
-                         coplanar_angle_deg=coplanar_angle_deg)
+                         name=name or f"triangle set {len(self.triangle_sets)}", skin=skin)
         self.triangle_sets.append(ts)
         self._dirty = True
         return len(self.triangle_sets) - 1
 
-    def add_triangle_wall(self, nodes, triangles, material, name=None, coplanar_angle_deg=10.0):
+    def add_triangle_wall(self, nodes, triangles, material, name=None):
         """Add a rigid, static triangle-mesh wall; returns its triangle-set index."""
         return self.add_triangle_set(nodes, triangles, material, moving=False,
-                                     name=name or f"triangle wall {len(self.triangle_sets)}",
-                                     coplanar_angle_deg=coplanar_angle_deg)
+                                     name=name or f"triangle wall {len(self.triangle_sets)}")
 
     def set_triangle_material(self, material, set_id=0):
         """Change the contact material (E, nu, ...) of a triangle set."""

@@ -1,28 +1,69 @@
 """Narrow phase and forces between spheres and a (moving) triangle set.
 
-For each sphere the listed candidate triangles (dem.contact_search pair list) give their
-closest points and features (dem.triangle_geometry).  Every physical contact is then counted
-once by a feature-ownership rule applied to the sphere's touching candidates:
+Contact potential (why, and what it gives)
+------------------------------------------
+A sphere (centre c, radius r) and the triangulated surface M = union of closed triangles.
+Every CELL sigma of the mesh (face, edge, vertex) has its distance d_sigma(c, X) to the sphere
+centre (X: node positions) and the Hertz potential phi(r - d_sigma), phi(delta) = 8/15 E*
+sqrt(r) delta^2.5 (0 for delta <= 0).  The contact potential of one sphere is
 
-1. An edge or vertex candidate X is dropped if another candidate Y lies on a triangle that
-   CONTAINS X's feature and Y is strictly closer (or equally close on a higher-dimensional
-   feature).  Such a Y exists whenever X is just the rim of a surface the sphere already
-   touches elsewhere (a flat or convex patch seen through its neighbours' edges/vertices).
-2. A face candidate is dropped if another face candidate of the same sphere with a nearly
-   parallel contact normal (cos > coplanar_cos, default 10 degrees) is closer: a smooth,
-   slightly folded or curved surface pressed by one sphere is one contact, not several (this
-   matters when the triangles are smaller than the contact patch).
-3. Identical features (a shared edge or vertex reported by every triangle around it, with the
-   same canonical closest point) are kept once.
+    U = sum_faces phi(r - d_f) + sum_edges c_e phi(r - d_e) + sum_vertices c_v phi(r - d_v)
 
-On a flat surface this makes the force independent of the triangulation: a sphere over a
-shared edge or vertex feels exactly the single-triangle force (tested).
+with integer coefficients fixed by the connectivity: c_e = 1 - j_e (j_e = triangles on the
+edge: -1 interior, 0 on the boundary), c_v = 1 - k_v + sum_{edges e at v} (j_e - 1) (k_v =
+triangles at v: +1 interior, 0 on the boundary).  This is inclusion-exclusion (the nerve of the
+convex sets T_i ∩ B_rho): sum_sigma c_sigma [d_sigma < rho] = chi(M ∩ B_rho(c)), the Euler
+characteristic of the part of the surface inside the ball of radius rho, so
 
-Force exchange: the contact point P = sum_i w_i x_i (barycentric weights w_i of the closest
-point on the owning triangle).  The rock receives F at P; node i receives -w_i F.  Because
-sum w_i = 1 and sum w_i x_i = P, forces and moments about any point balance to round-off.
-Contact velocity of the triangle: sum_i w_i v_i.  The law is dem.hertz_mindlin with R* = r
-(flat wall), m* = rock mass, E*, G*, gamma, mu per rock from the set's material.
+    U = integral_0^r phi'(r - rho) chi(M ∩ B_rho(c)) d rho.
+
+Consequences:
+- U is a continuous (C1: every d_sigma is the distance to a closed convex set, phi' (0) = 0)
+  function of the sphere position AND of the node positions, so the force field is exactly
+  minus its gradient and a contact can never appear or vanish with delta > 0: energy is
+  conserved on deforming meshes (the defect of the earlier feature-ownership rules, whose
+  discrete dominance / coplanar-face switches made phi(delta) appear or vanish at finite
+  overlap: +80 J of 800 J in the sphere-on-net test, not shrinking with dt).
+- Flat or convex surface, any triangulation: the part of the surface in the ball is one disc,
+  chi = 1, U = phi(r - d_min): exactly one Hertz contact at the closest point.  Computed as
+  a sum of terms grouped by their closest FEATURE (dem.triangle_geometry names features by
+  global node ids with a bitwise canonical closest point), the integer coefficients of every
+  feature except the closest one cancel exactly, so the result is the single-triangle
+  force to round-off (tested: shared edges, vertices of 4 and 8 triangles).
+- Concave shapes: every local minimum of the distance on the surface is a contact, and each
+  saddle where two patches of M ∩ B_rho join carries coefficient -1 (a correction
+  -phi(delta_saddle) at the saddle point, e.g. the closest point of a concave fold edge).  A sharp V: two full contacts minus the tiny
+  saddle term; a shallow fold (a few degrees) or a smooth pocket: one contact plus a small
+  'persistence' term phi(delta_2) - phi(delta_saddle) that vanishes continuously as the fold
+  flattens or the second minimum moves onto the fold (where the old rules switched).
+Gradient of one term: d(d_sigma)/dc = n, d(d_sigma)/dX_i = -w_i n (envelope theorem; w_i the
+barycentric weights of the closest point on the cell), i.e. exactly the usual face / edge /
+vertex contact force F = c_sigma F_hertz n on the rock at P, -w_i F on node i.
+
+Dissipative parts (not from U): every term is a full Hertz-Mindlin contact (dem.hertz_mindlin:
+dashpot clipped at zero, tangential spring with Coulomb limit and its history) whose forces,
+dissipations and stored energies are multiplied by its coefficient c (+1 for a contact, -1 for
+a saddle).  This makes them tend to those of ONE contact when a fold flattens (2 contacts -
+1 saddle at nearly the same overlap): giving the saddle no dashpot would double the damping
+on a shallow fold (restitution 0.6 -> ~0.35 on a 1-degree fold, measured).  Price: a saddle's
+dashpot is subtracted, and on a deforming net the node velocities at the saddle and at the
+contacts differ, so the difference can be negative; where the saddles of a sphere would
+remove more dashpot power than its contacts dissipate, their dashpot forces are scaled down
+to zero net power (per sphere and step), so the normal dissipation never decreases.  The
+saddles' friction is subtracted the same way without such a guard (measured: a few 0.1 J of
+transient negative friction dissipation in the demo).  With e = 1, mu = 0 none of this acts.
+The tangential
+history is keyed by feature; a term that has no history of its own continues (one-to-one) the
+unclaimed old term of this sphere on a neighbouring feature with the most similar normal, so a
+contact sliding across edges keeps its spring and its stored energy is counted once.
+
+Force exchange: the contact point P = sum_i w_i x_i over the feature's nodes.  The rock
+receives F at P; node i receives -w_i F.  Because sum w_i = 1 and sum w_i x_i = P, forces and
+moments about any point balance to round-off.  Contact velocity of the surface: sum_i w_i v_i.
+The law is dem.hertz_mindlin with R* = r (flat wall), m* = rock mass, E*, G*, gamma, mu per rock
+from the set's material.  Cost: per touching triangle one closest-feature evaluation plus the
+interior edges (about 1.5) and vertices (about 0.5) it owns whose neighbours touch too, each
+merged into the feature list in O(1) (per-node slots).
 """
 import math
 
@@ -30,14 +71,59 @@ import numba
 import numpy as np
 
 from .hertz_mindlin import hm_force
-from .triangle_geometry import FACE, VERTEX, closest_feature
+from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
-MAXC = 1024  # touching candidates per sphere kept (a larger count sets the overflow flag)
+MAXC = 2048  # distinct touching features per sphere kept (a larger count sets the overflow flag)
 
 
-@numba.njit(cache=True)
-def _contains(tris, t, a):
-    return tris[t, 0] == a or tris[t, 1] == a or tris[t, 2] == a
+def new_scratch(n_nodes, n_tri):
+    """Work arrays of triangle_contacts, allocated once per triangle set and reused:
+    int (MAXC, 12), float (MAXC, 17), per node (n_nodes, 2) int filled with -1 (the kernel
+    leaves them at -1 again), per triangle (n_tri + 1,) int stamps (the last entry: the
+    counter; stamps only grow, so they never need clearing)."""
+    return (np.zeros((MAXC, 12), np.int64), np.zeros((MAXC, 17)),
+            np.full((n_nodes, 2), -1, np.int64), np.zeros(n_tri + 1, np.int64))
+
+
+def cell_coefficients(tris, n_nodes):
+    """Inclusion-exclusion coefficients of the edges and vertices of a triangle mesh.
+
+    Returns coef (n_tri, 9) int64.  Columns 0-2: coef[t, k] is the coefficient 1 - j_e of edge
+    k = (tris[t,k], tris[t,(k+1)%3]) if t is the HIGHEST-numbered triangle on that edge (so each
+    edge is counted once), else 0.  Columns 3-5: the coefficient 1 - k_v + sum_{e at v}
+    (j_e - 1) of vertex tris[t,k] if t is the highest-numbered triangle at it, else 0.
+    (j_e: triangles on edge e; k_v: triangles at vertex v.)  Columns 6-8: the other triangle on
+    edge k (-1: boundary edge, -2: edge of more than two triangles).  As the pair list gives a
+    sphere's triangles in increasing order, the owner of an edge / vertex comes last, and a
+    neighbour that did not touch proves the edge / vertex out of reach (the distance to a
+    cell is at least that to every triangle holding it)."""
+    tris = np.asarray(tris, np.int64)
+    nt = tris.shape[0]
+    a = np.concatenate([tris[:, 0], tris[:, 1], tris[:, 2]])
+    b = np.concatenate([tris[:, 1], tris[:, 2], tris[:, 0]])
+    key = np.minimum(a, b) * n_nodes + np.maximum(a, b)
+    uk, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    tri_of = np.tile(np.arange(nt), 3)
+    last = np.full(uk.shape[0], -1, np.int64)
+    np.maximum.at(last, inv, tri_of)
+    first = np.full(uk.shape[0], nt, np.int64)
+    np.minimum.at(first, inv, tri_of)
+    coef = np.zeros((nt, 9), np.int64)
+    coef[:, 0:3] = np.where(last[inv] == tri_of, (1 - cnt)[inv], 0).reshape(3, nt).T
+    other = np.where(first[inv] == tri_of, last[inv], first[inv])
+    other = np.where(cnt[inv] == 1, -1, np.where(cnt[inv] > 2, -2, other))
+    coef[:, 6:9] = other.reshape(3, nt).T
+    kv = np.bincount(tris.ravel(), minlength=n_nodes)
+    s = np.zeros(n_nodes, np.int64)
+    np.add.at(s, uk // n_nodes, cnt - 1)
+    np.add.at(s, uk % n_nodes, cnt - 1)
+    cv = 1 - kv + s
+    vlast = np.full(n_nodes, -1, np.int64)
+    for k in range(3):
+        np.maximum.at(vlast, tris[:, k], np.arange(nt))
+    for k in range(3):
+        coef[:, 3 + k] = np.where(vlast[tris[:, k]] == np.arange(nt), cv[tris[:, k]], 0)
+    return coef
 
 
 @numba.njit(cache=True)
@@ -50,22 +136,66 @@ def _share_node(tris, t, u):
 
 
 @numba.njit(cache=True)
-def triangle_contacts(dt, X, V, tris, pair_off, pair_tri, sph_x, sph_r, sph_rock,
-                      pos, vel, omega, mass, par, force, torque, node_force,
+def _add(m, ck, cnd, cw, cc, enext, vslot, ehead, kind, a, b, t, i0, i1, i2, w0, w1, w2, coef):
+    """Add coefficient coef to feature (kind, a, b) (faces: tri t), merging an equal edge /
+    vertex key already listed (found in O(1): vslot[a] is the entry of vertex a, ehead[a] the
+    chain of edge entries (a, .)).  Returns the new entry count (-1: MAXC reached)."""
+    if kind == VERTEX:
+        y = vslot[a]
+        if y >= 0:
+            cc[y] += coef
+            return m
+    elif kind == EDGE:
+        y = ehead[a]
+        while y >= 0:
+            if ck[y, 2] == b:
+                cc[y] += coef
+                return m
+            y = enext[y]
+    if m == MAXC:
+        return -1
+    if kind == VERTEX:
+        vslot[a] = m
+    elif kind == EDGE:
+        enext[m] = ehead[a]
+        ehead[a] = m
+    ck[m, 0] = kind
+    ck[m, 1] = a
+    ck[m, 2] = b
+    ck[m, 3] = t
+    cnd[m, 0] = i0
+    cnd[m, 1] = i1
+    cnd[m, 2] = i2
+    cw[m, 0] = w0
+    cw[m, 1] = w1
+    cw[m, 2] = w2
+    cc[m] = coef
+    return m + 1
+
+
+@numba.njit(cache=True)
+def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
+                      sph_rock, pos, vel, omega, mass, par, force, torque, node_force,
                       touched, n_touched, h_off, h_key, h_n, h_xi,
-                      nh_off, nh_key, nh_n, nh_xi, touched_new, acc, coplanar_cos):
+                      nh_off, nh_key, nh_n, nh_xi, touched_new, acc, iscr, fscr, nscr, tstamp):
     """Contact forces of all spheres on one triangle set for one step.
 
     X, V (n_nodes,3): node positions (m) and velocities (m/s); tris (n_tri,3) node ids;
+    coef (n_tri,9): edge / vertex coefficients and edge neighbours (cell_coefficients);
     pair_off/pair_tri: Verlet pair list; sph_*: sphere centres (m), radii (m), rock ids;
     pos, vel, omega, mass: rock centres of mass, velocities, world angular velocities, masses;
     par (n_rocks,4): E*, G*, gamma, mu of each rock against this set.
     Adds to force/torque (rocks) and writes node_force (N) after clearing the touched[:n_touched]
     rows of the previous step.  Old history h_* (per sphere offsets h_off, keys (kind, a, b,
-    tri), normals, spring vectors) is read; the new one nh_* written.
+    tri), normals, spring vectors) is read; the new one nh_* written (every term with a
+    non-zero coefficient).
     acc (4,): += normal-dashpot dissipation, += friction dissipation (J), = elastic energy (J),
     += work done on the nodes by the contact forces, sum f_i . v_i dt (J).
-    Returns (n_contacts, n_touched_new, max approach speed of new contacts (m/s), overflow).
+    iscr, fscr, nscr, tstamp: the work arrays of new_scratch (reused between calls).
+    Returns (n_terms, n_touched_new, max approach speed of new positive contacts (m/s),
+    overflow, n_saddles, n_net): n_terms counts all non-zero terms, n_saddles the negative
+    ones, n_net the sum of the coefficients (the number of separate contact patches: one per
+    sphere on a flat, convex or gently folded surface).
     """
     for q in range(n_touched):
         i = touched[q]
@@ -73,23 +203,42 @@ def triangle_contacts(dt, X, V, tris, pair_off, pair_tri, sph_x, sph_r, sph_rock
         node_force[i, 1] = 0.0
         node_force[i, 2] = 0.0
     ns = sph_x.shape[0]
-    ck = np.empty((MAXC, 4), dtype=np.int64)     # kind, a, b, tri
-    cw = np.empty((MAXC, 3))                      # weights on tri nodes
-    cd = np.empty(MAXC)                           # distance centre - closest point
-    cn = np.empty((MAXC, 3))                      # unit normal towards the sphere centre
-    keep = np.empty(MAXC, dtype=np.bool_)
+    ck = iscr[:, 0:4]       # kind, a, b, tri (a triangle holding the feature)
+    cnd = iscr[:, 4:7]      # the feature's nodes (-1: none)
+    cc = iscr[:, 7]         # summed coefficient
+    gx = iscr[:, 8]         # entry (row of ck) of each non-zero term
+    hist = iscr[:, 9]       # old history row a term continues (-1: new)
+    used = iscr[:, 10]      # old history rows already continued (0/1)
+    enext = iscr[:, 11]     # chain of edge entries with the same first node
+    cw = fscr[:, 0:3]       # the feature nodes' weights
+    gP = fscr[:, 3:6]       # contact point of each non-zero term
+    gn = fscr[:, 6:9]       # unit normal towards the sphere centre
+    gd = fscr[:, 9]         # distance centre - contact point, then c x elastic normal force
+    vslot = nscr[:, 0]      # node -> entry of its vertex feature (-1: none)
+    ehead = nscr[:, 1]      # node -> first entry of the edges starting at it (-1: none)
+    cap_h = nh_key.shape[0]
+    cap_t = touched_new.shape[0]
     nc = 0
+    nneg = 0
+    net = 0
     nt = 0
     max_rate = 0.0
     overflow = False
     e_el = 0.0
     nh_off[0] = 0
+    ntri = tris.shape[0]
     for s in range(ns):
         r = sph_r[s]
+        r2 = r * r
         px = sph_x[s, 0]
         py = sph_x[s, 1]
         pz = sph_x[s, 2]
+        if pair_off[s + 1] == pair_off[s]:
+            nh_off[s + 1] = nc
+            continue
         m = 0
+        stamp = tstamp[ntri] + 1         # marks the triangles this sphere touches
+        tstamp[ntri] = stamp
         for q in range(pair_off[s], pair_off[s + 1]):
             t = pair_tri[q]
             n0 = tris[t, 0]
@@ -107,146 +256,262 @@ def triangle_contacts(dt, X, V, tris, pair_off, pair_tri, sph_x, sph_r, sph_rock
             qx = w0 * X[n0, 0] + w1 * X[n1, 0] + w2 * X[n2, 0]
             qy = w0 * X[n0, 1] + w1 * X[n1, 1] + w2 * X[n2, 1]
             qz = w0 * X[n0, 2] + w1 * X[n1, 2] + w2 * X[n2, 2]
-            dx = px - qx
-            dy = py - qy
-            dz = pz - qz
-            d2 = dx * dx + dy * dy + dz * dz
-            if d2 >= r * r:
-                continue
-            d = math.sqrt(d2)
-            if m == MAXC:
-                overflow = True
-                break
-            if d > 1e-12 * r:
-                cn[m, 0] = dx / d
-                cn[m, 1] = dy / d
-                cn[m, 2] = dz / d
+            if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 >= r2:
+                continue        # the face misses: so do its edges and vertices
+            tstamp[t] = stamp
+            # the face term, filed under the feature its closest point lies on
+            if kind == FACE:
+                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, FACE, -1, -1, t,
+                         n0, n1, n2, w0, w1, w2, 1)
+            elif kind == EDGE:
+                wa = w0 if a == n0 else (w1 if a == n1 else w2)
+                wb = w0 if b == n0 else (w1 if b == n1 else w2)
+                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, a, b, t,
+                         a, b, -1, wa, wb, 0.0, 1)
             else:
-                # centre on the surface: fall back to the face normal
+                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, a, -1, t,
+                         a, -1, -1, 1.0, 0.0, 0.0, 1)
+            if m < 0:
+                break
+            # the edges and vertices this triangle owns (interior ones: coefficient != 0)
+            for k in range(3):
+                ce = coef[t, k]
+                u = coef[t, 6 + k]
+                if ce != 0 and (u < 0 or tstamp[u] == stamp):
+                    ke, ea, eb, te = _edge(px, py, pz, X, tris[t, k], tris[t, (k + 1) % 3])
+                    if ke == EDGE:
+                        qx = (1.0 - te) * X[ea, 0] + te * X[eb, 0]
+                        qy = (1.0 - te) * X[ea, 1] + te * X[eb, 1]
+                        qz = (1.0 - te) * X[ea, 2] + te * X[eb, 2]
+                    else:
+                        qx = X[ea, 0]
+                        qy = X[ea, 1]
+                        qz = X[ea, 2]
+                    if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < r2:
+                        if ke == EDGE:
+                            m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, ea, eb,
+                                     t, ea, eb, -1, 1.0 - te, te, 0.0, ce)
+                        else:
+                            m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, ea,
+                                     -1, t, ea, -1, -1, 1.0, 0.0, 0.0, ce)
+                        if m < 0:
+                            break
+                cv = coef[t, k + 3]
+                u = coef[t, 6 + k]
+                u2 = coef[t, 6 + (k + 2) % 3]
+                if cv != 0 and (u < 0 or tstamp[u] == stamp) and \
+                        (u2 < 0 or tstamp[u2] == stamp):
+                    v = tris[t, k]
+                    if (px - X[v, 0]) ** 2 + (py - X[v, 1]) ** 2 + (pz - X[v, 2]) ** 2 < r2:
+                        m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, v, -1,
+                                 t, v, -1, -1, 1.0, 0.0, 0.0, cv)
+                        if m < 0:
+                            break
+            if m < 0:
+                break
+        if m < 0:
+            overflow = True
+            m = MAXC
+        for x in range(m):          # clear the per-node slots for the next sphere
+            if ck[x, 0] == VERTEX:
+                vslot[ck[x, 1]] = -1
+            elif ck[x, 0] == EDGE:
+                ehead[ck[x, 1]] = -1
+        # ---- geometry of the features with a non-zero net coefficient (compacted)
+        nk = 0
+        for x in range(m):
+            if cc[x] == 0:
+                continue
+            Px = 0.0
+            Py = 0.0
+            Pz = 0.0
+            for k in range(3):
+                node = cnd[x, k]
+                if node < 0:
+                    continue
+                w = cw[x, k]
+                Px += w * X[node, 0]
+                Py += w * X[node, 1]
+                Pz += w * X[node, 2]
+            dx = px - Px
+            dy = py - Py
+            dz = pz - Pz
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > 1e-12 * r:
+                gn[nk, 0] = dx / d
+                gn[nk, 1] = dy / d
+                gn[nk, 2] = dz / d
+            else:
+                # centre on the surface: fall back to the normal of a triangle holding it
+                t = ck[x, 3]
+                n0 = tris[t, 0]
+                n1 = tris[t, 1]
+                n2 = tris[t, 2]
                 ux = X[n1, 0] - X[n0, 0]; uy = X[n1, 1] - X[n0, 1]; uz = X[n1, 2] - X[n0, 2]
                 vx = X[n2, 0] - X[n0, 0]; vy = X[n2, 1] - X[n0, 1]; vz = X[n2, 2] - X[n0, 2]
                 fx = uy * vz - uz * vy
                 fy = uz * vx - ux * vz
                 fz = ux * vy - uy * vx
-                fn = math.sqrt(fx * fx + fy * fy + fz * fz)
-                cn[m, 0] = fx / fn
-                cn[m, 1] = fy / fn
-                cn[m, 2] = fz / fn
-            ck[m, 0] = kind
-            ck[m, 1] = a
-            ck[m, 2] = b
-            ck[m, 3] = t
-            cw[m, 0] = w0
-            cw[m, 1] = w1
-            cw[m, 2] = w2
-            cd[m] = d
-            m += 1
-        if m == 0:
-            nh_off[s + 1] = nc
-            continue
-        # ---- feature ownership: count each physical contact once
-        tol = 1e-12 * r
-        for x in range(m):
-            keep[x] = True
-        for x in range(m):
-            kx = ck[x, 0]
-            for y in range(m):
-                # only a closer (or equally close) candidate can dominate or duplicate x
-                if y == x or cd[y] > cd[x] + tol:
+                fnn = math.sqrt(fx * fx + fy * fy + fz * fz)
+                gn[nk, 0] = fx / fnn
+                gn[nk, 1] = fy / fnn
+                gn[nk, 2] = fz / fnn
+            gP[nk, 0] = Px
+            gP[nk, 1] = Py
+            gP[nk, 2] = Pz
+            gd[nk] = d
+            gx[nk] = x
+            nk += 1
+        # ---- tangential history, one old contact to at most one new one: the same feature
+        # first, then a neighbouring feature of this sphere (a contact that moved across an
+        # edge or vertex) with the most similar normal
+        h0 = h_off[s]
+        nold = h_off[s + 1] - h0
+        if nold > MAXC:
+            nold = MAXC
+        for o in range(nold):
+            used[o] = 0
+        for y in range(nk):
+            x = gx[y]
+            hist[y] = -1
+            for o in range(nold):
+                oo = h0 + o
+                if used[o] == 0 and h_key[oo, 0] == ck[x, 0] and \
+                        h_key[oo, 1] == ck[x, 1] and h_key[oo, 2] == ck[x, 2] and \
+                        (ck[x, 0] != FACE or h_key[oo, 3] == ck[x, 3]):
+                    hist[y] = oo
+                    used[o] = 1
+                    break
+        for y in range(nk):
+            if hist[y] >= 0:
+                continue
+            x = gx[y]
+            best = -1
+            score = 0.5
+            for o in range(nold):
+                oo = h0 + o
+                if used[o] != 0 or not _share_node(tris, h_key[oo, 3], ck[x, 3]):
                     continue
-                ky = ck[y, 0]
-                if kx == FACE:
-                    if ky == FACE:
-                        dot = cn[x, 0] * cn[y, 0] + cn[x, 1] * cn[y, 1] + cn[x, 2] * cn[y, 2]
-                        if dot > coplanar_cos and (cd[y] < cd[x] - tol or
-                                                   (abs(cd[y] - cd[x]) <= tol and
-                                                    ck[y, 3] < ck[x, 3])):
-                            keep[x] = False
-                            break
-                    continue
-                same = ky == kx and ck[y, 1] == ck[x, 1] and ck[y, 2] == ck[x, 2]
-                if same:
-                    if y < x:
-                        keep[x] = False  # duplicate of an earlier identical feature
-                        break
-                    continue
-                ty = ck[y, 3]
-                inside = _contains(tris, ty, ck[x, 1]) and \
-                    (kx == VERTEX or _contains(tris, ty, ck[x, 2]))
-                if inside:
-                    # higher dimension = lower kind code (FACE 0 < EDGE 1 < VERTEX 2)
-                    if cd[y] < cd[x] - tol or (abs(cd[y] - cd[x]) <= tol and ky < kx):
-                        keep[x] = False
-                        break
-        # ---- forces of the kept contacts
+                dot = h_n[oo, 0] * gn[y, 0] + h_n[oo, 1] * gn[y, 1] + h_n[oo, 2] * gn[y, 2]
+                if dot > score:
+                    score = dot
+                    best = o
+            if best >= 0:
+                used[best] = 1
+                hist[y] = h0 + best
+        # ---- forces: every term is a Hertz-Mindlin contact scaled by its coefficient
         ir = sph_rock[s]
         Es = par[ir, 0]
         Gs = par[ir, 1]
         gam = par[ir, 2]
         mu = par[ir, 3]
         ms = mass[ir]
-        for x in range(m):
-            if not keep[x]:
-                continue
-            t = ck[x, 3]
-            n0 = tris[t, 0]
-            n1 = tris[t, 1]
-            n2 = tris[t, 2]
-            w0 = cw[x, 0]
-            w1 = cw[x, 1]
-            w2 = cw[x, 2]
-            Px = w0 * X[n0, 0] + w1 * X[n1, 0] + w2 * X[n2, 0]
-            Py = w0 * X[n0, 1] + w1 * X[n1, 1] + w2 * X[n2, 1]
-            Pz = w0 * X[n0, 2] + w1 * X[n1, 2] + w2 * X[n2, 2]
-            nx = cn[x, 0]
-            ny = cn[x, 1]
-            nz = cn[x, 2]
-            # rock material point velocity at P minus the triangle's velocity at P
+        dpos = 0.0          # dashpot power of the contacts (c > 0) ...
+        dneg = 0.0          # ... and that subtracted by the saddle terms (c < 0), times dt
+        for y in range(nk):
+            x = gx[y]
+            c = cc[x]
+            if nc == cap_h:
+                overflow = True
+                nk = y          # the terms not evaluated get no force
+                break
+            Px = gP[y, 0]
+            Py = gP[y, 1]
+            Pz = gP[y, 2]
+            nx = gn[y, 0]
+            ny = gn[y, 1]
+            nz = gn[y, 2]
+            Vx = 0.0
+            Vy = 0.0
+            Vz = 0.0
+            for k in range(3):
+                node = cnd[x, k]
+                if node < 0:
+                    continue
+                w = cw[x, k]
+                Vx += w * V[node, 0]
+                Vy += w * V[node, 1]
+                Vz += w * V[node, 2]
+            # rock material point velocity at P minus the surface's velocity at P
             rx = Px - pos[ir, 0]
             ry = Py - pos[ir, 1]
             rz = Pz - pos[ir, 2]
-            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry \
-                - (w0 * V[n0, 0] + w1 * V[n1, 0] + w2 * V[n2, 0])
-            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz \
-                - (w0 * V[n0, 1] + w1 * V[n1, 1] + w2 * V[n2, 1])
-            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx \
-                - (w0 * V[n0, 2] + w1 * V[n1, 2] + w2 * V[n2, 2])
+            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - Vx
+            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - Vy
+            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - Vz
             vn = vx * nx + vy * ny + vz * nz
             rate = -vn
-            # history: same feature, else inherit from a neighbouring contact of this sphere
-            best = -1
-            score = 0.5
-            for o in range(h_off[s], h_off[s + 1]):
-                if h_key[o, 0] == ck[x, 0] and h_key[o, 1] == ck[x, 1] and \
-                        h_key[o, 2] == ck[x, 2] and (ck[x, 0] != FACE or h_key[o, 3] == t):
-                    best = o
-                    break
-                if _share_node(tris, h_key[o, 3], t):
-                    dot = h_n[o, 0] * nx + h_n[o, 1] * ny + h_n[o, 2] * nz
-                    if dot > score:
-                        score = dot
-                        best = o
-            if best >= 0:
-                nh_xi[nc, 0] = h_xi[best, 0]
-                nh_xi[nc, 1] = h_xi[best, 1]
-                nh_xi[nc, 2] = h_xi[best, 2]
-                nh_xi[nc, 3] = h_xi[best, 3]
+            o = hist[y]
+            if o >= 0:
+                nh_xi[nc, 0] = h_xi[o, 0]
+                nh_xi[nc, 1] = h_xi[o, 1]
+                nh_xi[nc, 2] = h_xi[o, 2]
+                nh_xi[nc, 3] = h_xi[o, 3]
             else:
                 nh_xi[nc, 0] = 0.0
                 nh_xi[nc, 1] = 0.0
                 nh_xi[nc, 2] = 0.0
                 nh_xi[nc, 3] = 0.0
-                if rate > max_rate:
+                if c > 0 and rate > max_rate:
                     max_rate = rate
             fn, f0, f1, f2, d_n, d_t, el = hm_force(
-                r - cd[x], rate, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz,
+                r - gd[y], rate, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz,
                 nh_xi[nc], r, Es, Gs, ms, gam, mu, dt)
+            if c != 1:
+                fn *= c
+                f0 *= c
+                f1 *= c
+                f2 *= c
+                d_n *= c
+                d_t *= c
+                el *= c
+            if c < 0:
+                nneg += 1
+                dneg -= d_n
+            else:
+                dpos += d_n
+            net += c
+            # elastic part of the normal force (as in hm_force), times c
+            gd[y] = c * ((2.0 / 3.0) * (2.0 * Es * math.sqrt(r * (r - gd[y]))) * (r - gd[y]))
+            fscr[y, 10] = fn
+            fscr[y, 11] = f0
+            fscr[y, 12] = f1
+            fscr[y, 13] = f2
+            fscr[y, 14] = d_n
+            fscr[y, 15] = d_t
+            fscr[y, 16] = el
+            nh_key[nc, 0] = ck[x, 0]
+            nh_key[nc, 1] = ck[x, 1]
+            nh_key[nc, 2] = ck[x, 2]
+            nh_key[nc, 3] = ck[x, 3]
+            nh_n[nc, 0] = nx
+            nh_n[nc, 1] = ny
+            nh_n[nc, 2] = nz
+            nc += 1
+        # the saddle terms' dashpots are subtracted: where they would out-dissipate the
+        # contacts of this sphere (a net energy input), scale them down to zero net power
+        lam = 1.0
+        if dneg > dpos:
+            lam = dpos / dneg
+        for y in range(nk):
+            x = gx[y]
+            fn = fscr[y, 10]
+            d_n = fscr[y, 14]
+            if cc[x] < 0 and lam < 1.0:
+                fn = gd[y] + lam * (fn - gd[y])
+                d_n *= lam
             acc[0] += d_n
-            acc[1] += d_t
-            e_el += el
-            Fx = fn * nx + f0
-            Fy = fn * ny + f1
-            Fz = fn * nz + f2
+            acc[1] += fscr[y, 15]
+            e_el += fscr[y, 16]
+            nx = gn[y, 0]
+            ny = gn[y, 1]
+            nz = gn[y, 2]
+            Fx = fn * nx + fscr[y, 11]
+            Fy = fn * ny + fscr[y, 12]
+            Fz = fn * nz + fscr[y, 13]
+            rx = gP[y, 0] - pos[ir, 0]
+            ry = gP[y, 1] - pos[ir, 1]
+            rz = gP[y, 2] - pos[ir, 2]
             force[ir, 0] += Fx
             force[ir, 1] += Fy
             force[ir, 2] += Fz
@@ -254,24 +519,19 @@ def triangle_contacts(dt, X, V, tris, pair_off, pair_tri, sph_x, sph_r, sph_rock
             torque[ir, 1] += rz * Fx - rx * Fz
             torque[ir, 2] += rx * Fy - ry * Fx
             for k in range(3):
-                node = tris[t, k]
+                node = cnd[x, k]
                 w = cw[x, k]
-                if w == 0.0:
+                if node < 0 or w == 0.0:
                     continue
                 node_force[node, 0] -= w * Fx
                 node_force[node, 1] -= w * Fy
                 node_force[node, 2] -= w * Fz
                 acc[3] -= w * (Fx * V[node, 0] + Fy * V[node, 1] + Fz * V[node, 2]) * dt
-                touched_new[nt] = node
-                nt += 1
-            nh_key[nc, 0] = ck[x, 0]
-            nh_key[nc, 1] = ck[x, 1]
-            nh_key[nc, 2] = ck[x, 2]
-            nh_key[nc, 3] = t
-            nh_n[nc, 0] = nx
-            nh_n[nc, 1] = ny
-            nh_n[nc, 2] = nz
-            nc += 1
+                if nt < cap_t:
+                    touched_new[nt] = node
+                    nt += 1
+                else:
+                    overflow = True
         nh_off[s + 1] = nc
     acc[2] = e_el
-    return nc, nt, max_rate, overflow
+    return nc, nt, max_rate, overflow, nneg, net

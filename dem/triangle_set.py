@@ -14,7 +14,17 @@ import numpy as np
 from .contact_search import (any_moved, build_sphere_triangle_pairs, max_displacement2,
                              node_triangle_adjacency)
 from .hertz_mindlin import ContactMaterial
-from .triangle_contact import triangle_contacts
+from .triangle_contact import MAXC, cell_coefficients, new_scratch, triangle_contacts
+
+
+class _KernelData:
+    """What the contact kernel needs besides the state, held in a plain object so that state
+    snapshots (DemSystem.save_state copies array attributes) skip it: the edge / vertex
+    coefficients (fixed with the connectivity) and the work arrays (nothing survives a call)."""
+
+    def __init__(self, triangles, n_nodes):
+        self.coef = cell_coefficients(triangles, n_nodes)
+        self.arrays = new_scratch(n_nodes, triangles.shape[0])
 
 
 def _as_nodes(a, n, what, name):
@@ -34,12 +44,13 @@ class TriangleSet:
     m/s (default 0).  moving=False marks a rigid wall (nodes are not expected to change; if
     set_nodes is called anyway the pair list is still kept valid).  skin (m): Verlet skin of
     the pair list (default: half the largest sphere radius, set by the DemSystem).
-    coplanar_angle_deg: face contacts of one sphere whose normals differ by less than this
-    count as one contact (a smooth, slightly folded surface; see dem.triangle_contact).
+    The contact potential (dem.triangle_contact) treats a flat, slightly folded or curved
+    surface as one contact continuously, with no angle threshold (a threshold switches
+    contacts on and off at finite overlap and so creates energy on a deforming mesh).
     """
 
     def __init__(self, nodes, triangles, material, velocities=None, moving=True,
-                 name="triangle set", skin=None, coplanar_angle_deg=10.0):
+                 name="triangle set", skin=None):
         self.name = name
         if not isinstance(material, ContactMaterial):
             raise ValueError(f"{name}: material must be a ContactMaterial")
@@ -72,16 +83,21 @@ class TriangleSet:
         self._edge0 = float(max(np.linalg.norm(x[t[:, i]] - x[t[:, (i + 1) % 3]], axis=1).max()
                                 for i in range(3)))
         self._stamp = np.zeros(t.shape[0], dtype=np.int64)
+        # inclusion-exclusion coefficients of the edges / vertices (see dem.triangle_contact)
+        # and the kernel's work arrays
+        self._kernel = _KernelData(t, x.shape[0])
         self._x_ref = x.copy()
         self.v = np.zeros_like(x) if velocities is None else \
             _as_nodes(velocities, x.shape[0], "velocities", name).copy()
         self.moving = bool(moving)
         self.skin = skin
-        if not (0.0 <= coplanar_angle_deg < 90.0):
-            raise ValueError(f"{name}: coplanar_angle_deg {coplanar_angle_deg} must be in [0, 90)")
-        self.coplanar_cos = math.cos(math.radians(coplanar_angle_deg))
         self.node_force = np.zeros_like(x)
+        # last step: physical contacts (the sum of the terms' coefficients, i.e. separate
+        # contact patches: 1 per sphere on a flat or gently folded surface), all contact terms,
+        # and the saddle (negative-coefficient) terms among them (see dem.triangle_contact)
         self.n_contacts = 0
+        self.n_terms = 0
+        self.n_saddles = 0
         self.n_rebuilds = 0
         # cumulative energy counters, updated inside the contact kernel: normal-dashpot and
         # friction dissipation, elastic energy now, work done on the nodes (J)
@@ -125,7 +141,10 @@ class TriangleSet:
         np.copyto(self._x_ref, self.x)
         self._s_ref = sph_x.copy()
         self._skin_used = skin
-        cap = max(tri.shape[0], 16)
+        # contact terms (features with a non-zero coefficient, dem.triangle_contact): at most
+        # one per touching face and per edge and vertex owned by it (7 per pair); their node
+        # entries: at most 3 per face, 2 per edge, 1 per vertex term (12 per pair <= 3 cap)
+        cap = 7 * max(tri.shape[0], 4)
         ho, hk, hn, hx = self._h
         if hk.shape[0] < cap:
             # grow both history buffers (keep the old contacts' content)
@@ -160,17 +179,21 @@ class TriangleSet:
         ho, hk, hn, hx = self._h
         no, nk, nn, nx = self._nh
         acc = self._acc
-        nc, nt, rate, overflow = triangle_contacts(
-            dt, self.x, self.v, self.triangles, off, tri, sph_x, sph_r, sph_rock, pos, vel,
-            omega, mass, par, force, torque, self.node_force, self._touched, self._n_touched,
-            ho, hk, hn, hx, no, nk, nn, nx, self._touched_new, acc, self.coplanar_cos)
+        nc, nt, rate, overflow, nneg, net = triangle_contacts(
+            dt, self.x, self.v, self.triangles, self._kernel.coef, off, tri, sph_x,
+            sph_r, sph_rock, pos, vel, omega, mass, par, force, torque, self.node_force,
+            self._touched, self._n_touched, ho, hk, hn, hx, no, nk, nn, nx, self._touched_new,
+            acc, *self._kernel.arrays)
         if overflow:
-            raise RuntimeError(f"{self.name}: more than 1024 touching triangles for one sphere; "
-                               "the mesh is much finer than the spheres")
+            raise RuntimeError(f"{self.name}: more than {MAXC} touching features for one sphere "
+                               "(or a contact buffer overflowed); the mesh is much finer than "
+                               "the spheres")
         self._h, self._nh = self._nh, self._h
         self._touched, self._touched_new = self._touched_new, self._touched
         self._n_touched = nt
-        self.n_contacts = nc
+        self.n_contacts = net
+        self.n_terms = nc
+        self.n_saddles = nneg
         return rate
 
     @property

@@ -135,28 +135,39 @@ def test_verlet_pair_list_matches_rebuild_every_step():
     assert np.abs(Fa - Fb).max() <= 1e-12 * np.abs(Fb).max()
 
 
-def test_shallow_concave_fold_is_one_contact():
-    # two triangles meeting in a 3-degree valley along the x axis; a sphere dropped on the
-    # fold must feel one contact (like a flat surface), not two (1.32x the peak force)
-    a = math.radians(3.0)
-    L = 5.0
-    nodes = np.array([[-L, 0, 0], [L, 0, 0], [0, L * math.sin(a), L * math.cos(a)],
-                      [0, L * math.sin(a), -L * math.cos(a)]])
-    tris = np.array([[0, 1, 2], [1, 0, 3]])
-    peaks = {}
-    for label, angle in (("rule", 10.0), ("no rule", 0.0)):
+def test_fold_contact_is_continuous_from_flat_to_sharp():
+    # the contact potential (dem.triangle_contact): a concave fold gives two face contacts
+    # minus the saddle term on the fold edge, so a shallow fold acts like a flat surface and a
+    # sharp V like two walls, with no angle threshold in between
+    smooth = ContactMaterial(1e7, 0.25, friction=0.0, restitution=0.6)
+    sphere = Cluster.sphere(0.1, density=2500.0)
+
+    def peak(nodes, tris, y0, v):
         s = DemSystem(gravity=(0, 0, 0))
-        s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.3, 0.1 + 1e-6, 0),
-                   velocity=(0, -3.0, 0))
-        s.add_triangle_wall(nodes, tris, NET, coplanar_angle_deg=angle)
-        fmax, nmax = 0.0, 0
+        s.add_rock(sphere, smooth, position=(0.3, y0, 0), velocity=(0, -v, 0))
+        s.add_triangle_wall(nodes, tris, NET)
+        fmax, saddles, nmax = 0.0, 0, 0
         for _ in range(2500):
             s.step(2e-5)
             fmax = max(fmax, np.linalg.norm(s.rock_force(0)[0]))
+            saddles = max(saddles, s.triangle_sets[0].n_saddles)
             nmax = max(nmax, s.triangle_sets[0].n_contacts)
-        peaks[label] = (fmax, nmax)
-    _, F0, _ = drop(*single_triangle(), (0.3, 0.0), v=(0, -3.0, 0))
-    f_flat = np.abs(F0[:, 1] + 9.81 * Cluster.sphere(0.1, density=2500.0).mass).max()
-    assert peaks["rule"][1] == 1
-    assert peaks["rule"][0] == pytest.approx(f_flat, rel=0.03)
-    assert peaks["no rule"][1] == 2 and peaks["no rule"][0] > 1.2 * f_flat
+        assert abs(s.vel[0, 0]) < 1e-9 and abs(s.vel[0, 2]) < 1e-9 and s.vel[0, 1] > 1.0
+        return fmax, saddles, nmax
+
+    f_flat = peak(*single_triangle(), 0.1 + 1e-6, 3.0)[0]
+    L = 5.0
+    res = {}
+    for deg in (1.0, 3.0, 45.0):
+        a = math.radians(deg)
+        nodes = np.array([[-L, 0, 0], [L, 0, 0], [0, L * math.sin(a), L * math.cos(a)],
+                          [0, L * math.sin(a), -L * math.cos(a)]])
+        res[deg] = peak(nodes, np.array([[0, 1, 2], [1, 0, 3]]), 0.1 / math.cos(a) + 1e-6, 3.0)
+    for deg in (1.0, 3.0):
+        assert res[deg][1] == 1                          # the fold edge is in reach
+        assert res[deg][0] == pytest.approx(f_flat, rel=0.03)
+    # 90-degree V: two separate contacts, no saddle; along each wall's normal the sphere moves
+    # like a flat-wall impact at 3 cos 45 m/s (effective mass m / (2 cos^2 45) = m)
+    assert res[45.0][1] == 0 and res[45.0][2] == 2
+    f1 = peak(*single_triangle(), 0.1 + 1e-6, 3.0 * math.cos(math.radians(45)))[0]
+    assert res[45.0][0] == pytest.approx(math.sqrt(2.0) * f1, rel=1e-4)
