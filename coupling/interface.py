@@ -1,10 +1,22 @@
 """The coupling interface: the nets' triangles seen by the DEM, tied to the structure's nodes.
 
 Every rank runs the same (small) DEM, so every rank needs the positions and velocities of the
-interface nodes: one PETSc scatter, built once, gathers them from the distributed global
-vectors (only entries owned by other ranks travel). The DEM then gives every rank the same
-nodal contact forces; each rank writes those of the nodes it owns into the structure's
-per-step external force, so no force needs to travel at all.
+interface nodes: PETSc scatters, built once, gather them from the distributed global vectors
+(only entries owned by other ranks travel). The DEM then gives every rank the same nodal
+contact forces; each rank writes those of the nodes it owns into the structure's per-step
+external force, so no force needs to travel at all.
+
+Near-rock restriction (`track(dem)`): by default `pull` gathers ALL interface nodes. Once
+`track` is called, a pull right after one structure step gathers only the nodes of the
+triangles whose bounding boxes come within `margin` of a rock's bounding sphere (the near
+set); the other nodes keep, in `x` and `v`, the values of the last full gather. The near set
+is rebuilt (with one full gather) when a rock's centre plus the largest structure node
+displacement since the rebuild exceed margin/2, and after anything but exactly one step
+(relaxation, a loaded state, a restored checkpoint). So a far triangle is always more than
+margin/2 from every rock, in reality and in the DEM's copy: it can touch nothing, and the
+contact forces, hence the results, are those of the full gather (tested bit for bit).
+Per step this costs one pass over the owned displacement (Numba) and one scalar allreduce
+under MPI, instead of moving every interface node to every rank.
 """
 import numpy as np
 
@@ -30,14 +42,91 @@ class NetInterface:
         own, self._loc = st.owned_mask(self.nodes)
         self._own = np.nonzero(own)[0]
         self.force = np.zeros((n, 3))
+        # near-rock restriction (off until `track`)
+        self._dem = None
+        self._near_scatter = None
+        self._last_advance = None
+        self.n_full_gathers = 0
+        self.n_near_gathers = 0
 
+    # -- near-rock restriction ------------------------------------------------------------
+    def track(self, dem, margin=None):
+        """Gather, after each structure step, only the nodes near the rocks of `dem` (a
+        DemSystem, replicated on every rank). margin [m]: default the largest rock's
+        bounding radius. Results are unchanged (see the module docstring)."""
+        if not dem.rocks:
+            return
+        self._dem = dem
+        R = [cl.bounding_radius for cl, _, _ in dem.rocks]
+        self.margin = float(margin) if margin is not None else float(max(R))
+        if not self.margin > 0:
+            raise ValueError(f"interface margin must be > 0 m, got {margin}")
+        self._rock_R = np.array(R)
+        self._last_advance = None          # the next pull gathers everything
+
+    def invalidate(self):
+        """The structure's state changed outside `Structure.step`: next pull gathers all."""
+        self._last_advance = None
+
+    def _stale(self):
+        """True if the near set must be rebuilt (collective: one scalar allreduce under MPI)."""
+        from dem.contact_search import max_displacement2
+        st = self.structure.state
+        adv = getattr(self.structure, "advances", None)
+        if self._near_scatter is None or adv is None or adv != self._last_advance + 1:
+            return True
+        pos = self._dem.pos
+        d_rock = float(np.sqrt(max_displacement2(pos, self._pos_ref))) if pos.shape == self._pos_ref.shape else np.inf
+        d_node = float(np.sqrt(max_displacement2(st.u.reshape(-1, 3), self._u_ref))) if st.n_owned else 0.0
+        if st.comm.size > 1:
+            from mpi4py import MPI
+            d_node = st.comm.allreduce(d_node, op=MPI.MAX)
+        return d_rock + d_node > 0.5 * self.margin
+
+    def _build_near(self):
+        """Near set from the current (fully gathered) node positions and rock centres."""
+        from structure_fenicsx.nodal_state import NodeScatter
+        st = self.structure.state
+        tx = self.x[self.triangles]                       # (m, 3, 3)
+        lo, hi = tx.min(axis=1), tx.max(axis=1)
+        near = np.zeros(len(self.triangles), bool)
+        for p, R in zip(self._dem.pos, self._rock_R):
+            gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+            near |= np.einsum("ij,ij->i", gap, gap) < (R + self.margin) ** 2
+        self._near = np.unique(self.triangles[near])
+        if self._near_scatter is not None:
+            for obj in (self._near_scatter, self._nu_vec, self._nv_vec):
+                obj.destroy()
+        k = len(self._near)
+        self._nu = np.zeros(3 * k)
+        self._nv = np.zeros(3 * k)
+        self._near_scatter = NodeScatter(st, self.nodes[self._near])
+        self._nu_vec = NodeScatter.wrap(self._nu)
+        self._nv_vec = NodeScatter.wrap(self._nv)
+        self._X_near = self.X[self._near]
+        self._pos_ref = self._dem.pos.copy()
+        self._u_ref = st.u.reshape(-1, 3).copy()
+
+    # -- per step -------------------------------------------------------------------------
     def pull(self):
         """Current node positions x = X + u [m] and half-step velocities [m/s] (collective)."""
         st = self.structure.state
-        self._scatter.gather(st.vec("u"), self._u_vec)
-        self._scatter.gather(st.vec("v"), self._v_vec)
-        np.add(self.X, self._u.reshape(-1, 3), out=self.x)
-        self.v[:] = self._v.reshape(-1, 3)
+        if self._dem is not None and not self._stale():
+            self._near_scatter.gather(st.vec("u"), self._nu_vec)
+            self._near_scatter.gather(st.vec("v"), self._nv_vec)
+            near = self._near
+            self.x[near] = self._X_near + self._nu.reshape(-1, 3)
+            self.v[near] = self._nv.reshape(-1, 3)
+            self.n_near_gathers += 1
+        else:
+            self._scatter.gather(st.vec("u"), self._u_vec)
+            self._scatter.gather(st.vec("v"), self._v_vec)
+            np.add(self.X, self._u.reshape(-1, 3), out=self.x)
+            self.v[:] = self._v.reshape(-1, 3)
+            self.n_full_gathers += 1
+            if self._dem is not None:
+                self._build_near()
+        self._last_advance = getattr(self.structure, "advances", None)
         return self.x, self.v
 
     def push(self, forces):
@@ -58,3 +147,7 @@ class NetInterface:
         self._u_vec.destroy()
         self._v_vec.destroy()
         self._scatter.destroy()
+        if self._near_scatter is not None:
+            for obj in (self._near_scatter, self._nu_vec, self._nv_vec):
+                obj.destroy()
+            self._near_scatter = None

@@ -40,6 +40,21 @@ def green_lagrange_voigt(u, e1, e2, P):
     return ufl.as_vector([ufl.dot(e1, E * e1), ufl.dot(e2, E * e2), 2.0 * ufl.dot(e1, E * e2)])
 
 
+def green_lagrange_voigt_tangent(u, e1, e2):
+    """The same strain written along the tangent frame: since P e_a = e_a, with
+    a_a = grad(u) e_a (the displacement's derivative along e_a), exactly
+    E_ab = (e_a . a_b + e_b . a_a + a_a . a_b) / 2. The compiled kernel is ~15 % cheaper
+    than the 3x3 product; values agree to round-off (3.5e-16 relative measured on a
+    10 000-triangle net). Not used with `wrinkling`: its slack/taut switch tests signs of
+    principal strains that are exactly zero in some states (uniaxial stretch), so there the
+    original expression is kept bit for bit."""
+    a1 = ufl.grad(u) * e1
+    a2 = ufl.grad(u) * e2
+    return ufl.as_vector([ufl.dot(e1, a1) + 0.5 * ufl.dot(a1, a1),
+                          ufl.dot(e2, a2) + 0.5 * ufl.dot(a2, a2),
+                          ufl.dot(e1, a2) + ufl.dot(e2, a1) + ufl.dot(a1, a2)])
+
+
 def element_frames(X_cells, direction):
     """Numpy version of the frame for (nc, 3, 3) reference coordinates: (e1, e2, n, area)."""
     a = X_cells[:, 1] - X_cells[:, 0]
@@ -135,7 +150,10 @@ class Membrane(FemComponent):
         self.law_constants = {k: fem.Constant(mesh, np.asarray(val, dtype=float))
                               for k, val in self.law.constants(self.law_params).items()}
         e1, e2, P = local_frame(mesh, self._dir)
-        eps = green_lagrange_voigt(u, e1, e2, P)
+        if self.wrinkling:
+            eps = green_lagrange_voigt(u, e1, e2, P)
+        else:
+            eps = green_lagrange_voigt_tangent(u, e1, e2)
         epsv = ufl.variable(eps)
         S_law, psi_law = self.law.stress_ufl(epsv, self.law_constants)
         S = self._Spre + S_law

@@ -51,6 +51,9 @@ class Structure:
         self.finalized = False
         self.time = 0.0
         self.steps = 0
+        # completed steps since construction, never reset (a state token: it moves by exactly
+        # one per `step`; coupling.interface uses it to know the state changed only by a step)
+        self.advances = 0
 
     # -- building -------------------------------------------------------------------------
     def add(self, component):
@@ -127,6 +130,13 @@ class Structure:
         self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
         self._a = np.zeros_like(st.u)
         self._vn = np.zeros_like(st.u)
+        # per-step scratch (preallocated) and the held dofs as an index list (`free` is fixed
+        # from here on)
+        self._held = np.flatnonzero(~self.free)
+        self._half_du = np.zeros_like(st.u)
+        self._fd = np.zeros_like(st.u)
+        self._red = np.zeros(6)
+        self._after_step_hooks = [c.after_step for c in self.components if hasattr(c, "after_step")]
         self.finalized = True
 
     # -- time step ------------------------------------------------------------------------
@@ -161,11 +171,21 @@ class Structure:
 
     def step(self, dt):
         """Advance one step of dt [s] (collective). Returns nothing; see `energies`."""
-        st = self.state
         self.internal_force()
-        f = self.f_grav + self.f_load + st.f_ext - st.f_int
+        self._advance(dt)
+
+    def _advance(self, dt):
+        """The step after f_int(u_n) is known: velocities, work bookkeeping, displacement.
+
+        Preallocated arrays throughout and ONE allreduce per step for all work terms (the same
+        operations in the same order as the expression form, so bit-identical results)."""
+        st = self.state
         a = self._a
-        np.multiply(f, self.inv_m, out=a)
+        # f = f_grav + f_load + f_ext - f_int;  a = f / m
+        np.add(self.f_grav, self.f_load, out=a)
+        a += st.f_ext
+        a -= st.f_int
+        a *= self.inv_m
         al = self.damping
         v = st.v
         vn = self._vn
@@ -180,37 +200,54 @@ class Structure:
         else:
             vprev[:] = v
             v *= (1.0 - 0.5 * al * dt)
-            v += dt * a
+            a *= dt
+            v += a
             v /= (1.0 + 0.5 * al * dt)
-            vn[:] = 0.5 * (vprev + v)
-        v[~self.free] = 0.0
-        vn[~self.free] = 0.0
+            np.add(vprev, v, out=vn)
+            vn *= 0.5
+        held = self._held
+        v[held] = 0.0
+        vn[held] = 0.0
         # Work of a force f over [t_k, t_k+1] by the trapezoid rule in displacement,
         # (u_k+1 - u_k) . (f_k + f_k+1) / 2 (Belytschko et al. 2000, sec. 6.2.3): exact for a
         # constant load. Summed, step n contributes f_n . (du_n-1 + du_n)/2; the value at t_n
         # takes back f_n . du_n / 2 (see `energies`).
-        half_du = 0.5 * dt * (vprev + v)
-        inc = st.comm.allreduce(np.array([np.dot(self.f_load, half_du), np.dot(st.f_ext, half_du),
-                                          np.dot(self.f_load, v), np.dot(st.f_ext, v)]))
-        self._work_inc = inc[:2]
-        self._work_tail = inc[2:] * 0.5 * dt
+        half_du = self._half_du
+        np.add(vprev, v, out=half_du)
+        half_du *= 0.5 * dt
+        red = self._red
+        red[0] = np.dot(self.f_load, half_du)
+        red[1] = np.dot(st.f_ext, half_du)
+        red[2] = np.dot(self.f_load, v)
+        red[3] = np.dot(st.f_ext, v)
+        if al > 0:
+            fd = self._fd
+            np.multiply(st.m, al, out=fd)
+            fd *= vn
+            red[4] = np.dot(fd, half_du)
+            red[5] = np.dot(fd, v)
+            inc = st.comm.allreduce(red) if st.comm.size > 1 else red
+        else:
+            inc = st.comm.allreduce(red[:4]) if st.comm.size > 1 else red[:4]
+        self._work_inc = inc[:2].copy()
+        self._work_tail = inc[2:4] * 0.5 * dt
         self.external_work += inc[0]
         self.interface_work += inc[1]
         if al > 0:
-            fd = al * st.m * vn
-            self._dissip_inc = st.sum(float(np.dot(fd, half_du)))
-            self._dissip_tail = st.sum(float(np.dot(fd, v))) * 0.5 * dt
+            self._dissip_inc = float(inc[4])
+            self._dissip_tail = float(inc[5]) * 0.5 * dt
             self.dissipated += self._dissip_inc
         else:
             self._dissip_tail = 0.0
         self._dt_last = dt
-        st.u += dt * v
-        for c in self.components:
-            hook = getattr(c, "after_step", None)
-            if hook is not None:
-                hook(dt)
+        v_dt = self._half_du            # reused as scratch: u += dt * v
+        np.multiply(v, dt, out=v_dt)
+        st.u += v_dt
+        for hook in self._after_step_hooks:
+            hook(dt)
         self.time += dt
         self.steps += 1
+        self.advances += 1
 
     def reset_clock(self):
         """Make the current state the start of a run: time and step count zero, velocities
@@ -248,6 +285,7 @@ class Structure:
                 if hasattr(c, "set_state"):
                     pre = f"{c.name}::"
                     c.set_state({k[len(pre):]: d[k] for k in d.files if k.startswith(pre)})
+        self.advances += 2             # not one step: views of the state (the interface) refresh
         self.reset_clock()
 
     # == strong coupling: a step predicted without committing ==============================
@@ -294,49 +332,8 @@ class Structure:
         self._pending = None
         st = self.state
         np.copyto(st.f_int, self._pred_fint)
-        # from here on the body of `step` after `self.internal_force()`, unchanged
-        f = self.f_grav + self.f_load + st.f_ext - st.f_int
-        a = self._a
-        np.multiply(f, self.inv_m, out=a)
-        al = self.damping
-        v = st.v
-        vn = self._vn
-        vprev = self._v_prev_half
-        if not self._started:
-            vn[:] = v
-            vprev[:] = 0.0
-            v += 0.5 * dt * (a - al * v)
-            self._started = True
-        else:
-            vprev[:] = v
-            v *= (1.0 - 0.5 * al * dt)
-            v += dt * a
-            v /= (1.0 + 0.5 * al * dt)
-            vn[:] = 0.5 * (vprev + v)
-        v[~self.free] = 0.0
-        vn[~self.free] = 0.0
-        half_du = 0.5 * dt * (vprev + v)
-        inc = st.comm.allreduce(np.array([np.dot(self.f_load, half_du), np.dot(st.f_ext, half_du),
-                                          np.dot(self.f_load, v), np.dot(st.f_ext, v)]))
-        self._work_inc = inc[:2]
-        self._work_tail = inc[2:] * 0.5 * dt
-        self.external_work += inc[0]
-        self.interface_work += inc[1]
-        if al > 0:
-            fd = al * st.m * vn
-            self._dissip_inc = st.sum(float(np.dot(fd, half_du)))
-            self._dissip_tail = st.sum(float(np.dot(fd, v))) * 0.5 * dt
-            self.dissipated += self._dissip_inc
-        else:
-            self._dissip_tail = 0.0
-        self._dt_last = dt
-        st.u += dt * v
-        for c in self.components:
-            hook = getattr(c, "after_step", None)
-            if hook is not None:
-                hook(dt)
-        self.time += dt
-        self.steps += 1
+        # from here on the same update as `step` after `self.internal_force()`
+        self._advance(dt)
     # == end of strong coupling block =======================================================
 
     # -- energy and reactions -------------------------------------------------------------

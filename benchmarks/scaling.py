@@ -1,0 +1,116 @@
+"""Cost growth with the net size: the sphere-on-net scene (demos/sphere_on_net.toml, a 0.3 m,
+100 kg sphere on a pinned, prestressed 4 m SPIDER net) with mesh.divisions = n x n
+(2 n^2 triangles: about 1k, 5k, 20k, 50k) at dt = "auto" (the stable step shrinks with h).
+
+For each size, in a fresh subprocess (so its peak memory is its own ru_maxrss): build, run the
+sphere into contact, then time the coupled step (structure step + near-rock interface gather +
+DEM step + force push) and the structure step alone; time per simulated second = step / dt.
+Setup (mesh, forms, JIT from a warm cache) is reported apart.
+
+Run: .venv/bin/python benchmarks/scaling.py [--sizes 22,50,100,158] [--steps 100] [--repeats 5]
+     (under mpirun -n 2 each size runs on 2 ranks: the child is the MPI job)
+Prints a table and, last, one JSON line {"sizes": [...], "machine", "ranks"}.
+"""
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+sys.path.insert(0, ROOT)
+SCENE = os.path.join(ROOT, "demos", "sphere_on_net.toml")
+
+
+def child(n, steps, repeats):
+    from mpi4py import MPI
+    comm = MPI.COMM_WORLD
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    t0 = time.perf_counter()
+    sets = [f"mesh.divisions=[{n},{n}]", "output.plots=false", "output.xdmf=false", "time.end=10",
+            "rock.0.position=[0.1,0.32,0.05]", "rock.0.velocity=[0,-5,0]"]
+    sim = Simulation(load_scene(SCENE, sets), out=None)
+    setup = time.perf_counter() - t0
+    s, dem, itf, dt = sim.structure, sim.dem, sim.interface, sim.dt
+    itf.track(dem)
+    x_old, v_old = [a.copy() for a in itf.pull()]
+    f = np.zeros((len(itf.nodes), 3))
+
+    def coupled():
+        s.step(dt)
+        sim._dem_advance(x_old, v_old, f, dt, 1)
+
+    # into contact: the sphere's surface starts 2 cm above the net at 5 m/s
+    k = 0
+    while np.abs(f).sum() == 0.0 and k < 20000:
+        coupled()
+        k += 1
+    for _ in range(50):
+        coupled()
+
+    def med(fn):
+        t = []
+        for _ in range(repeats):
+            comm.Barrier()
+            t1 = time.perf_counter()
+            for _ in range(steps):
+                fn()
+            comm.Barrier()
+            t.append((time.perf_counter() - t1) / steps)
+        return float(np.median(t))
+
+    c = med(coupled)
+    st = med(lambda: s.step(dt))
+    rss = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    res = {"n": n, "triangles": len(itf.triangles), "nodes": int(s.state.N), "dt": dt,
+           "coupled_step_ms": round(c * 1e3, 4), "structure_step_ms": round(st * 1e3, 4),
+           "wall_per_simulated_s": round(c / dt, 2), "peak_rss_mb": round(rss, 1),
+           "near_nodes": int(len(itf._near)), "setup_s": round(setup, 2), "steps_to_contact": k}
+    sim.destroy()
+    if comm.rank == 0:
+        print(json.dumps(res))
+
+
+def main():
+    p = argparse.ArgumentParser()
+    p.add_argument("--sizes", default="22,50,100,158", help="n per side (2 n^2 triangles)")
+    p.add_argument("--steps", type=int, default=100)
+    p.add_argument("--repeats", type=int, default=5)
+    p.add_argument("--child", type=int, default=None, help=argparse.SUPPRESS)
+    a = p.parse_args()
+    if a.child is not None:
+        child(a.child, a.steps, a.repeats)
+        return
+    from mpi4py import MPI
+    ranks = MPI.COMM_WORLD.size
+    if MPI.COMM_WORLD.rank != 0:
+        return
+    rows = []
+    for n in [int(v) for v in a.sizes.split(",")]:
+        cmd = [sys.executable, os.path.abspath(__file__), "--child", str(n), "--steps", str(a.steps),
+               "--repeats", str(a.repeats)]
+        if ranks > 1:
+            cmd = ["mpirun", "-n", str(ranks)] + cmd
+        env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_COMM", "OMPI_MCA_orte", "PMIX", "OMPI_FILE"))}
+        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        if out.returncode != 0:
+            print(out.stdout, out.stderr, file=sys.stderr)
+            raise SystemExit(f"size {n} failed")
+        rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    print(f"{'triangles':>9} {'nodes':>7} {'dt [s]':>9} {'coupled ms':>10} {'structure ms':>12} "
+          f"{'wall/sim s':>10} {'peak MB':>8} {'near nodes':>10}")
+    for r in rows:
+        print(f"{r['triangles']:>9} {r['nodes']:>7} {r['dt']:>9.3g} {r['coupled_step_ms']:>10.3f} "
+              f"{r['structure_step_ms']:>12.3f} {r['wall_per_simulated_s']:>10.1f} {r['peak_rss_mb']:>8.0f} "
+              f"{r['near_nodes']:>10}")
+    from benchmarks._machine import machine
+    print(json.dumps({"sizes": rows, "machine": machine(), "ranks": ranks}))
+
+
+if __name__ == "__main__":
+    main()
