@@ -1,6 +1,7 @@
 """Command-line entry point `rockfall` (contract: shared DESIGN.md section 3).
 
-    rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...]
+    rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...] [--restart DIR]
+    rockfall convergence SCENE.toml [--param h|dt|spheres ...] [--levels N] [--out DIR] [--set ...]
     rockfall check SCENE.toml [--set KEY=VALUE ...]
     rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
 
@@ -61,10 +62,13 @@ def cmd_check(args):
 def cmd_run(args):
     from .simulation import Simulation, RunStopped
     scene = _load(args)
-    out = args.out or os.path.join("out", scene["scene"]["name"].replace(" ", "_"))
+    restart = getattr(args, "restart", None)
+    if restart and args.out and os.path.abspath(args.out) != os.path.abspath(restart):
+        return _err(f"--restart {restart}: outputs continue in that folder; --out {args.out} differs")
+    out = restart or args.out or os.path.join("out", scene["scene"]["name"].replace(" ", "_"))
     sim = Simulation(scene, out=out)
     try:
-        summary = sim.run()
+        summary = sim.run(restart=restart, handle_signals=True)
     except RunStopped as e:
         return _err(f"run stopped: {e}; outputs so far are in {out}", 3)
     finally:
@@ -89,6 +93,23 @@ def cmd_sweep(args):
     return 3 if failed else 0
 
 
+def cmd_convergence(args):
+    from .convergence import study
+    if args.scene is None:
+        return _err("convergence needs a SCENE")
+    params = args.param or ["dt", "h"]
+    out = args.out or os.path.join("out", "convergence_" + os.path.splitext(os.path.basename(args.scene))[0])
+    from mpi4py import MPI
+    try:
+        study(args.scene, params, args.levels, out, args.set or (),
+              log=print if MPI.COMM_WORLD.rank == 0 else (lambda *a: None))
+    except RuntimeError as e:
+        return _err(str(e), 3)
+    if MPI.COMM_WORLD.rank == 0:
+        print(f"outputs: {os.path.join(out, 'convergence.csv')}, {os.path.join(out, 'convergence.png')}")
+    return 0
+
+
 def main(argv=None):
     logging.getLogger().setLevel(logging.WARNING)
     p = argparse.ArgumentParser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
@@ -101,16 +122,28 @@ def main(argv=None):
                        help="override a scene key, e.g. --set time.end=0.5 --set rock.0.velocity=[0,-5,0]")
         if name == "run":
             q.add_argument("--out", help="output folder (default out/<scene name>)")
+            q.add_argument("--restart", metavar="DIR",
+                           help="continue the run from DIR/checkpoint.pkl (outputs appended in DIR; "
+                                "a later time.end extends it)")
     q = sub.add_parser("sweep", help="a parameter study: every combination of the --vary values, in parallel")
     q.add_argument("scene", nargs="?", help="scene file (TOML; default: the embedded default)")
     q.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", help="a key and its values, e.g. dem.friction=0.15,0.25,0.4")
     q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
     q.add_argument("--out", help="output folder (default out/sweep_<scene>)")
     q.add_argument("--jobs", type=int, help="parallel runs without MPI (default: the cores)")
+    q = sub.add_parser("convergence", help="refinement ladders (mesh size h, time step dt, spheres per rock): "
+                                            "error against wall time and the observed order")
+    q.add_argument("scene", nargs="?", help="scene file (TOML)")
+    q.add_argument("--param", action="append", choices=("h", "dt", "spheres"),
+                   help="a parameter to refine (repeat for several; default: dt and h)")
+    q.add_argument("--levels", type=int, default=4, help="runs per ladder, the finest is the reference (default 4)")
+    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
+    q.add_argument("--out", help="output folder (default out/convergence_<scene>)")
     args = p.parse_args(argv)
     from .scene import SceneError
     try:
-        return {"run": cmd_run, "check": cmd_check, "sweep": cmd_sweep}[args.cmd](args)
+        return {"run": cmd_run, "check": cmd_check, "sweep": cmd_sweep,
+                "convergence": cmd_convergence}[args.cmd](args)
     except SceneError as e:
         return _err(str(e))
     except (ValueError, OSError) as e:

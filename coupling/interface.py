@@ -64,6 +64,10 @@ class NetInterface:
         self._rock_R = np.array(R)
         self._last_advance = None          # the next pull gathers everything
 
+    def untrack(self):
+        """Gather every interface node after every step again (the reference behaviour)."""
+        self._dem = None
+
     def invalidate(self):
         """The structure's state changed outside `Structure.step`: next pull gathers all."""
         self._last_advance = None
@@ -73,7 +77,8 @@ class NetInterface:
         from dem.contact_search import max_displacement2
         st = self.structure.state
         adv = getattr(self.structure, "advances", None)
-        if self._near_scatter is None or adv is None or adv != self._last_advance + 1:
+        if self._near_scatter is None or adv is None or self._last_advance is None \
+                or adv != self._last_advance + 1:
             return True
         pos = self._dem.pos
         d_rock = float(np.sqrt(max_displacement2(pos, self._pos_ref))) if pos.shape == self._pos_ref.shape else np.inf

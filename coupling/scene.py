@@ -88,6 +88,7 @@ TABLES = {
         "xdmf": Key("bool", True, "-", "write structure.xdmf (+ .h5) for ParaView"),
         "plots": Key("bool", True, "-", "write PNG plots at the end"),
         "progress": Key("bool", True, "-", "progress bar on a terminal"),
+        "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.pkl, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none", nonneg),
     },
     "checks": {
         "balance_warn": Key("float", 0.01, "-", "warn once when the relative energy balance error passes this", positive),

@@ -74,6 +74,8 @@ class Simulation:
         x, v = self.interface.pull()
         self.net_set = self.dem.add_triangle_set(x.copy(), self.interface.triangles, mat, velocities=v.copy(),
                                                  moving=True, name="net")
+        # after each step gather only the interface nodes near the rocks (identical results)
+        self.interface.track(self.dem)
 
     def _contact_node_dt(self):
         """Stability of the contact spring between a sphere and the lightest net node:
@@ -85,14 +87,44 @@ class Simulation:
             return math.inf
         net_mat = self.dem.triangle_sets[self.net_set].material
         speed = self._impact_speed()
+        overlap = self._initial_net_overlap()
         dt = math.inf
-        for cl, mat, name in self.dem.rocks:
+        from dem.hertz_mindlin import damping_ratio
+        for i, (cl, mat, name) in enumerate(self.dem.rocks):
             Es = effective_young(mat, net_mat)
             R = float(cl.radii.max())
-            d = hertz_max_overlap(R, Es, cl.mass, speed)
+            # a rock that starts overlapping the net is at least that deep in contact
+            d = max(hertz_max_overlap(R, Es, cl.mass, speed), float(overlap[i]))
             k = 2.0 * Es * math.sqrt(R * d)
-            dt = min(dt, 2.0 / math.sqrt(k * (1.0 / cl.mass + 1.0 / m_node)))
+            omega = math.sqrt(k * (1.0 / cl.mass + 1.0 / m_node))
+            # the contact dashpot c = 2 gamma sqrt(m_rock k) acts on a node far lighter than the
+            # rock: its damping ratio on the node-contact mode is large, and the explicit step
+            # shrinks to (2/omega)(sqrt(1 + xi^2) - xi) (the notes' damped limit)
+            m_eff = 1.0 / (1.0 / cl.mass + 1.0 / m_node)
+            xi = damping_ratio(mat.restitution) * math.sqrt(cl.mass / m_eff)
+            dt = min(dt, 2.0 / omega * (math.sqrt(1.0 + xi * xi) - xi))
         return dt
+
+    def _initial_net_overlap(self):
+        """Largest initial overlap [m] of each rock's spheres with the net's triangles (0 if
+        none): sphere radius minus the distance of its centre to the nearest triangle."""
+        from dem.triangle_geometry import point_triangle_distance2
+        x, _ = self.interface.pull()
+        x = np.ascontiguousarray(x)
+        tri = self.interface.triangles
+        sx, sr = self.dem.sphere_positions()
+        rock_of = self.dem.sph_rock
+        out = np.zeros(len(self.dem.rocks))
+        lo = x[tri].min(axis=1)
+        hi = x[tri].max(axis=1)
+        for k in range(len(sr)):
+            p, r = sx[k], float(sr[k])
+            near = np.nonzero(((lo - r <= p) & (p <= hi + r)).all(axis=1))[0]
+            if not len(near):
+                continue
+            d2 = min(point_triangle_distance2(p[0], p[1], p[2], x, *(int(n) for n in tri[j])) for j in near)
+            out[rock_of[k]] = max(out[rock_of[k]], r - math.sqrt(d2))
+        return out
 
     def _impact_speed(self):
         w = self.dem.angular_velocities
@@ -234,46 +266,116 @@ class Simulation:
         return info
 
     # -- run ----------------------------------------------------------------------------
-    def run(self, progress=None):
-        """Run to time.end; writes outputs in self.out; returns the summary dict."""
+    def _initial_interface_force(self):
+        """The interface force of t_0 before the first structure step (weak scheme).
+
+        The DEM computes its contact forces of the initial state at its first step (for the
+        rocks' first half kick); without this the structure's first step would see zero
+        interface force, so a rock that starts overlapping the net would push the net one
+        step late (momentum and energy lost). The forces are computed with the net nodes of
+        t_0 (exactly what the DEM's first step would do with them) and pushed as f_ext."""
+        dem, itf = self.dem, self.interface
+        if dem is None or itf is None:
+            return
+        if dem._dirty:
+            dem._pack()
+        if not dem._forces_valid:
+            # the same as the start of DemSystem.step (dt = 0: no spring increment, no dissipation)
+            dem.force[:] = dem.mass[:, None] * dem.gravity[None, :]
+            dem.torque[:] = 0.0
+            dem._contact_forces(0.0)
+            dem._forces_valid = True
+        itf.push(dem.triangle_node_forces(self.net_set))
+
+    def run(self, progress=None, restart=None, stop_after=None, handle_signals=False):
+        """Run to time.end; writes outputs in self.out; returns the summary dict.
+
+        restart: a folder with a checkpoint.pkl of this scene (outputs are appended there);
+        stop_after: stop at the first step boundary at or after this simulated time [s] with a
+        checkpoint (as an interrupt does; RunStopped); handle_signals: SIGINT/SIGTERM stop the
+        run at the next step boundary with a checkpoint instead of killing it."""
+        from . import checkpoint as ckpt
         from .outputs import RunOutputs
         sc = self.scene
-        deadload = self.prepare_structure()
         s, dem, itf = self.structure, self.dem, self.interface
         dt, nsub = self.dt, self.subcycles
         every = max(1, int(round(sc["output"]["interval"] / dt)))
+        ck_int = sc["output"]["checkpoint_interval"]
+        ck_every = max(1, int(round(ck_int / dt))) if ck_int > 0 else 0
+        ck_dir = self.out if (ck_int > 0 or restart is not None) else None
         force_cols = []
         if s is not None:
             force_cols = [c.name for c in s.components if hasattr(c, "axial_force") or hasattr(c, "max_axial_force")]
-        out = RunOutputs(self.out, force_cols, self.rank)
+        if restart is not None:
+            data = ckpt.load(restart)
+            if os.path.abspath(restart) != os.path.abspath(self.out):
+                raise ValueError(f"--restart {restart}: the outputs continue in the checkpoint's folder "
+                                 f"(give no --out, or the same folder)")
+            loop = ckpt.restore(self, data)
+            loop["restarts"] = loop.get("restarts", 0) + 1
+            if loop["step"] > self.n_steps:
+                raise ValueError(f"--restart {restart}: the checkpoint is at t = {loop['step'] * dt:.6g} s, "
+                                 f"beyond time.end = {sc['time']['end']:g} s")
+            out = ckpt.AppendOutputs(self.out, force_cols, self.rank, data["files"])
+            deadload = loop["deadload"]
+            if self.rank == 0:
+                print(f"restart from {os.path.join(restart, ckpt.FILE)}: step {loop['step']}, "
+                      f"t = {loop['step'] * dt:.6g} s")
+        else:
+            deadload = self.prepare_structure()
+            self._initial_interface_force()
+            x_old = v_old = None
+            if itf is not None:
+                x_old, v_old = itf.pull()
+                x_old, v_old = x_old.copy(), v_old.copy()
+            loop = dict(step=0, peak={c: 0.0 for c in force_cols}, max_u=0.0, max_err=0.0, e0=None,
+                        scale=0.0, dem_e=dem.energy_balance() if dem is not None else None,
+                        x_old=x_old, v_old=v_old, prev_cols=None, warned=[], wall=0.0,
+                        deadload=deadload, restarts=0)
+            out = RunOutputs(self.out, force_cols, self.rank)
+        peak, max_u, max_err = loop["peak"], loop["max_u"], loop["max_err"]
+        e0, scale, dem_e = loop["e0"], loop["scale"], loop["dem_e"]
+        x_old, v_old = loop["x_old"], loop["v_old"]
+        prev_cols, warned = loop["prev_cols"], loop["warned"]
+        start = loop["step"]
         xdmf = None
         if s is not None and sc["output"]["xdmf"] and any(hasattr(c, "mesh") for c in s.components):
             from structure_fenicsx.output import XdmfWriter
-            xdmf = XdmfWriter(s, os.path.join(self.out, "structure.xdmf"))
+            name = "structure.xdmf" if not loop["restarts"] else f"structure.restart{loop['restarts']}.xdmf"
+            xdmf = XdmfWriter(s, os.path.join(self.out, name))
         if progress is None:
             progress = sc["output"]["progress"] and sys.stderr.isatty() and self.rank == 0
         bar = None
         if progress:
             from tqdm import tqdm
-            bar = tqdm(total=self.n_steps, unit="step", dynamic_ncols=True, file=sys.stderr)
-        peak = {c: 0.0 for c in force_cols}
-        max_u = 0.0
-        max_err = 0.0
-        e0 = None
-        scale = 0.0
-        stop = None
-        t0 = time.perf_counter()
-        dem_e = dem.energy_balance() if dem is not None else None
-        x_old = v_old = None
-        if itf is not None:
-            x_old, v_old = itf.pull()
-            x_old, v_old = x_old.copy(), v_old.copy()
+            bar = tqdm(total=self.n_steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
         f_avg = np.zeros((len(itf.nodes), 3)) if itf is not None else None
-        step = 0
-        prev_cols, warned = None, []
+
+        def checkpoint(at_step):
+            if ck_dir is None:
+                return
+            loop.update(step=at_step, peak=peak, max_u=max_u, max_err=max_err, e0=e0, scale=scale, dem_e=dem_e,
+                        x_old=x_old, v_old=v_old, prev_cols=prev_cols, warned=warned,
+                        wall=loop_wall0 + time.perf_counter() - t0)
+            ckpt.save(self, loop, out, ck_dir)
+
+        self._signalled = None
+        old_handlers = self._install_signals() if handle_signals else None
+        stop = None
+        stop_step = None
+        loop_wall0 = loop["wall"]
+        t0 = time.perf_counter()
+        step = start
         try:
-            for step in range(self.n_steps):
+            for step in range(start, self.n_steps):
                 t_n = step * dt
+                if step > start and ck_every and step % ck_every == 0:
+                    checkpoint(step)
+                why = self._interrupted(step, t_n, stop_after)
+                if why is not None:
+                    checkpoint(step)
+                    stop, stop_step = why, step
+                    break
                 write = step % every == 0
                 if write and dem is not None:
                     self._write_rocks(out, t_n)
@@ -282,6 +384,7 @@ class Simulation:
                 elif s is not None:
                     s.step(dt)
                 e_s = s.energies() if (s is not None and write) else None
+                balance_stop = None
                 if write:
                     cols, total = self._energy_row(e_s, dem_e)
                     if e0 is None:
@@ -291,8 +394,6 @@ class Simulation:
                     err = (total - e0) / max(scale, 1e-30)
                     max_err = max(max_err, abs(err))
                     out.energy.row([t_n] + cols + [err])
-                    self._check_balance(err, cols, prev_cols, step, t_n, warned)
-                    prev_cols = cols
                     if s is not None:
                         U = s.displacement()
                         self._check_structure(U, s, step, t_n)
@@ -307,34 +408,55 @@ class Simulation:
                             out.forces.row([t_n] + row)
                         if xdmf is not None:
                             xdmf.write(t_n)
+                    try:
+                        self._check_balance(err, cols, prev_cols, step, t_n, warned)
+                    except RunStopped as e:
+                        balance_stop = str(e)     # finish the step: the state stays consistent
+                    prev_cols = cols
                 if dem is not None:
                     if self.strong is None:
                         self._dem_advance(x_old, v_old, f_avg, dt, nsub)
                     dem_e = dem.energy_balance() if (step + 1) % every == 0 else dem_e
                     if write:
                         self._check_rocks(step, t_n)
+                if balance_stop is not None:
+                    # an energy-balance stop leaves a finite state: checkpoint it (a restart
+                    # with a larger checks.balance_stop continues the run)
+                    checkpoint(step + 1)
+                    stop, stop_step = balance_stop, step + 1
+                    break
                 if bar is not None and step % 50 == 49:
                     bar.update(50)
                     bar.set_postfix_str(f"t={t_n + dt:.4f}s")
+            else:
+                step = self.n_steps
+                stop_step = step
+                # always at the end, before the last rocks row (a restart with a later
+                # time.end continues from here)
+                checkpoint(step)
         except RunStopped as e:
-            stop = str(e)
+            # a blow-up: the state is not usable, the last periodic checkpoint stays
+            stop, stop_step = str(e), step
         finally:
             if bar is not None:
                 bar.close()
-        wall = time.perf_counter() - t0
-        t_end = (step + 1) * dt if stop is None else step * dt
-        if stop is None:
-            if dem is not None:
-                self._write_rocks(out, t_end)
-        summary = {"scene": sc["scene"]["name"], "wall_time_s": wall, "steps": step + 1 if stop is None else step,
+            if old_handlers is not None:
+                self._restore_signals(old_handlers)
+        wall = loop_wall0 + time.perf_counter() - t0
+        t_end = stop_step * dt
+        if stop is None and dem is not None:
+            self._write_rocks(out, t_end)
+        summary = {"scene": sc["scene"]["name"], "wall_time_s": wall, "steps": stop_step,
                    "simulated_s": t_end, "dt": dt, "stable_dt": self.stable_dt if math.isfinite(self.stable_dt) else None,
                    "subcycles": nsub, "ranks": self.comm.size, "max_energy_balance_error": max_err,
-                   "final_positions": {}, "max_net_displacement": max_u, "peak_forces": peak,
-                   "stopped": stop, "dead_load": deadload,
+                   "final_positions": {}, "final_velocities": {}, "max_net_displacement": max_u, "peak_forces": peak,
+                   "stopped": stop, "dead_load": deadload, "restarts": loop["restarts"],
+                   "checkpoint": os.path.join(ck_dir, ckpt.FILE) if ck_dir else None,
                    "coupling": self.strong.summary() if self.strong is not None else {"scheme": "weak"}}
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()
+                summary["final_velocities"][name] = dem.vel[i].tolist()
         out.write_summary(summary)
         out.close()
         if xdmf is not None:
@@ -345,6 +467,43 @@ class Simulation:
         if stop is not None:
             raise RunStopped(stop)
         return summary
+
+    # -- interrupts -------------------------------------------------------------------
+    def _install_signals(self):
+        import signal
+        import threading
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            self._signalled = signal.Signals(signum).name
+
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
+        return old
+
+    def _restore_signals(self, old):
+        import signal
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+    def _interrupted(self, step, t, stop_after):
+        """The reason to stop at this step boundary (a signal or stop_after), or None; the
+        same on every rank (signals are compared every 20 steps under MPI)."""
+        why = None
+        if stop_after is not None and t >= stop_after - 1e-9 * self.dt:
+            why = f"stopped at step {step} (t = {t:.6g} s) as asked (stop_after = {stop_after:g} s)"
+        sig = self._signalled
+        if self.comm.size > 1:
+            if step % 20:
+                return why
+            sig = self.comm.allreduce(1 if sig else 0) and (sig or "signal")
+        if sig and why is None:
+            why = f"interrupted by {sig} at step {step} (t = {t:.6g} s)"
+        if why is not None and self.out is not None:
+            why += f"; continue with --restart {self.out}"
+        return why
 
     # -- run checks ---------------------------------------------------------------------
     ENERGY_NAMES = ("kinetic_rocks", "kinetic_structure", "strain", "gravity_potential", "dissipated", "external_work")

@@ -13,9 +13,11 @@ SCENE = os.path.join(os.path.dirname(__file__), "..", "demos", "sphere_on_net.to
 def run(track, steps=900):
     sets = ["mesh.divisions=[24,24]", "output.plots=false", "output.xdmf=false", "time.end=1",
             "rock.0.position=[0.1,0.4,0.05]", "rock.0.velocity=[0,-5,0]"]
-    sim = Simulation(load_scene(SCENE, sets), out=None)
+    sim = Simulation(load_scene(SCENE, sets), out=None)   # scenes track with the default margin
     if track:
         sim.interface.track(sim.dem, margin=0.1)
+    else:
+        sim.interface.untrack()                                # gather every node each step
     s, dem, itf = sim.structure, sim.dem, sim.interface
     x_old, v_old = [a.copy() for a in itf.pull()]
     f = np.zeros((len(itf.nodes), 3))
