@@ -16,7 +16,7 @@ import os
 import sys
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-DEFAULT_SCENE = os.path.join(ROOT, "demos", "default.toml")
+DEFAULT_SCENE = os.path.join(ROOT, "demos", "t092.toml")      # the embedded default: T092, set A
 
 
 def _err(msg, code=2):
