@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from benchmarks._machine import machine  # noqa: E402
+from benchmarks._machine import machine, median_ms  # noqa: E402
 from coupling.scene import load_scene  # noqa: E402
 from coupling.simulation import Simulation  # noqa: E402
 
@@ -43,20 +43,6 @@ def build(n, cluster=True, dt="5e-5"):
             f.write(text)
         sets.append("rock.0.position=[0.1,0.45,0.05]")
     return Simulation(load_scene(path, sets), out=None)
-
-
-def median_ms(fn, steps, repeats):
-    from mpi4py import MPI
-    comm = MPI.COMM_WORLD
-    t = []
-    for _ in range(repeats):
-        comm.Barrier()
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        comm.Barrier()
-        t.append((time.perf_counter() - t0) / steps * 1e3)
-    return float(np.median(t))
 
 
 def measure(n, cluster, steps, repeats, track=True, dt="5e-5"):

@@ -29,6 +29,7 @@ SCENE = os.path.join(ROOT, "demos", "sphere_on_net.toml")
 def child(n, steps, repeats):
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
+    from benchmarks._machine import median_ms
     from coupling.scene import load_scene
     from coupling.simulation import Simulation
     t0 = time.perf_counter()
@@ -53,19 +54,8 @@ def child(n, steps, repeats):
     for _ in range(50):
         coupled()
 
-    def med(fn):
-        t = []
-        for _ in range(repeats):
-            comm.Barrier()
-            t1 = time.perf_counter()
-            for _ in range(steps):
-                fn()
-            comm.Barrier()
-            t.append((time.perf_counter() - t1) / steps)
-        return float(np.median(t))
-
-    c = med(coupled)
-    st = med(lambda: s.step(dt))
+    c = median_ms(coupled, steps, repeats) * 1e-3
+    st = median_ms(lambda: s.step(dt), steps, repeats) * 1e-3
     rss = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     res = {"n": n, "triangles": len(itf.triangles), "nodes": int(s.state.N), "dt": dt,
            "coupled_step_ms": round(c * 1e3, 4), "structure_step_ms": round(st * 1e3, 4),

@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
-from benchmarks._machine import machine  # noqa: E402
+from benchmarks._machine import machine, median_ms  # noqa: E402
 from meshes.flat_net import rectangle, node_at  # noqa: E402
 from structure_fenicsx.membrane import Membrane  # noqa: E402
 from structure_fenicsx.structure import Structure  # noqa: E402
@@ -42,18 +42,6 @@ def build(n):
     return s, net, len(cells)
 
 
-def median_ms(fn, repeats, steps, comm):
-    times = []
-    for _ in range(repeats):
-        comm.Barrier()
-        t0 = time.perf_counter()
-        for _ in range(steps):
-            fn()
-        comm.Barrier()
-        times.append((time.perf_counter() - t0) / steps * 1e3)
-    return float(np.median(times))
-
-
 def main():
     p = argparse.ArgumentParser()
     p.add_argument("--n", type=int, default=71, help="squares per side: 2 n^2 triangles (71 -> 10 082)")
@@ -74,8 +62,8 @@ def main():
         b[:] = 0.0
         fem.assemble_vector(b, form)
 
-    step_ms = median_ms(lambda: s.step(dt), a.repeats, a.steps, comm)
-    asm_ms = median_ms(bare, a.repeats, a.steps, comm)
+    step_ms = median_ms(lambda: s.step(dt), a.steps, a.repeats)
+    asm_ms = median_ms(bare, a.steps, a.repeats)
     res = {"step_ms": round(step_ms, 4), "assembly_ms": round(asm_ms, 4), "triangles": ntri,
            "ratio": round(step_ms / asm_ms, 3), "setup_s": round(setup_s, 2)}
     extra = {}

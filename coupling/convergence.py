@@ -33,11 +33,10 @@ demos/sphere_on_net.toml).
 import csv
 import math
 import os
-import tomllib
 
 import numpy as np
 
-from .scene import SceneError, apply_override, validate
+from .scene import SceneError, read_raw, validate
 
 QUANTITIES = {
     "position": ("final rock position", "m"),
@@ -49,22 +48,8 @@ PARAMS = ("h", "dt", "spheres")
 FORCED = ["output.plots=false", "output.xdmf=false", "output.progress=false", "output.checkpoint_interval=0"]
 
 
-def load_raw(path, overrides=()):
-    fname = str(path)
-    if not os.path.exists(fname):
-        raise SceneError(f"{fname}: scene file not found")
-    try:
-        with open(fname, "rb") as f:
-            raw = tomllib.load(f)
-    except tomllib.TOMLDecodeError as e:
-        raise SceneError(f"{fname}: not valid TOML: {e}") from None
-    for o in overrides:
-        apply_override(raw, o)
-    return raw
-
-
 def _scene(path, overrides, edit=None):
-    raw = load_raw(path, overrides)
+    raw = read_raw(path, overrides)
     if edit is not None:
         edit(raw)
     return validate(raw, str(path), base_dir=os.path.dirname(os.path.abspath(str(path))))

@@ -368,8 +368,8 @@ def apply_override(raw, assignment, fname="--set"):
     node[last] = value
 
 
-def load_scene(path, overrides=()):
-    """Read, validate and complete a scene file. Raises SceneError (one line)."""
+def read_raw(path, overrides=()):
+    """The scene file's TOML as a dict with `--set` overrides applied (not validated)."""
     fname = str(path)
     if not os.path.exists(fname):
         raise SceneError(f"{fname}: scene file not found")
@@ -380,7 +380,13 @@ def load_scene(path, overrides=()):
         raise SceneError(f"{fname}: not valid TOML: {e}") from None
     for o in overrides:
         apply_override(raw, o)
-    return validate(raw, fname, base_dir=os.path.dirname(os.path.abspath(fname)))
+    return raw
+
+
+def load_scene(path, overrides=()):
+    """Read, validate and complete a scene file. Raises SceneError (one line)."""
+    fname = str(path)
+    return validate(read_raw(fname, overrides), fname, base_dir=os.path.dirname(os.path.abspath(fname)))
 
 
 PARAMETER_SETS = {   # paper section 5.1: mu_DE, e_DE, E_DE [Pa], alpha_DE [deg]
