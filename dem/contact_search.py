@@ -203,6 +203,18 @@ def any_moved(X, Xref, lim2):
 
 
 @numba.njit(cache=True)
+def pair_list_valid(sph_x, sph_ref, X, Xref, skin, check_nodes):
+    """The Verlet test of a sphere-triangle pair list in one call: True while (largest sphere
+    displacement since the build) + (largest node displacement, if check_nodes) < skin (m)."""
+    rest = skin - math.sqrt(max_displacement2(sph_x, sph_ref))
+    if rest <= 0.0:
+        return False
+    if check_nodes and any_moved(X, Xref, rest * rest):
+        return False
+    return True
+
+
+@numba.njit(cache=True)
 def max_displacement2(X, Xref):
     """Largest squared displacement (m^2) of the rows of X from Xref."""
     best = 0.0

@@ -230,6 +230,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
     for s in range(ns):
         r = sph_r[s]
         r2 = r * r
+        r2_box = r2 * (1.0 + 1e-9)
         px = sph_x[s, 0]
         py = sph_x[s, 1]
         pz = sph_x[s, 2]
@@ -244,13 +245,19 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             n0 = tris[t, 0]
             n1 = tris[t, 1]
             n2 = tris[t, 2]
-            # cheap rejection: the sphere's box misses the triangle's box
-            if px + r < min(X[n0, 0], min(X[n1, 0], X[n2, 0])) or \
-                    px - r > max(X[n0, 0], max(X[n1, 0], X[n2, 0])) or \
-                    py + r < min(X[n0, 1], min(X[n1, 1], X[n2, 1])) or \
-                    py - r > max(X[n0, 1], max(X[n1, 1], X[n2, 1])) or \
-                    pz + r < min(X[n0, 2], min(X[n1, 2], X[n2, 2])) or \
-                    pz - r > max(X[n0, 2], max(X[n1, 2], X[n2, 2])):
+            # cheap rejection: the centre is at least r from the triangle's bounding box (a
+            # lower bound of the distance to the triangle; the relative margin 1e-9 keeps
+            # round-off of the exact test below from ever mattering)
+            e2 = 0.0
+            for a_ in range(3):
+                lo_ = min(X[n0, a_], min(X[n1, a_], X[n2, a_]))
+                hi_ = max(X[n0, a_], max(X[n1, a_], X[n2, a_]))
+                pa = sph_x[s, a_]
+                if pa < lo_:
+                    e2 += (lo_ - pa) * (lo_ - pa)
+                elif pa > hi_:
+                    e2 += (pa - hi_) * (pa - hi_)
+            if e2 > r2_box:
                 continue
             kind, a, b, w0, w1, w2 = closest_feature(px, py, pz, X, n0, n1, n2)
             qx = w0 * X[n0, 0] + w1 * X[n1, 0] + w2 * X[n2, 0]

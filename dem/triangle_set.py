@@ -7,12 +7,10 @@ DEM wall with the rock's E_DE), node_force (n_nodes,3) N: the contact forces the
 the nodes in the last step (zero on untouched nodes).  Also the Verlet pair list, the contact
 history (tangential springs per sphere-feature pair, double-buffered) and energy counters.
 """
-import math
-
 import numpy as np
 
-from .contact_search import (any_moved, build_sphere_triangle_pairs, max_displacement2,
-                             node_triangle_adjacency)
+from .contact_search import (build_sphere_triangle_pairs, node_triangle_adjacency,
+                             pair_list_valid)
 from .hertz_mindlin import ContactMaterial
 from .triangle_contact import MAXC, cell_coefficients, new_scratch, triangle_contacts
 
@@ -170,9 +168,8 @@ class TriangleSet:
             self._rebuild(sph_x, sph_r, skin)
         else:
             # pair list valid while sphere + node displacement since the build < skin
-            rest = self._skin_used - math.sqrt(max_displacement2(sph_x, self._s_ref))
-            if rest <= 0.0 or ((self.moving or self._nodes_set) and
-                               any_moved(self.x, self._x_ref, rest * rest)):
+            if not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref, self._skin_used,
+                                   self.moving or self._nodes_set):
                 self._rebuild(sph_x, sph_r, skin)
         self._nodes_set = False
         off, tri = self._pairs
