@@ -122,22 +122,10 @@ def jit_time():
 
 
 def machine():
-    """Cores and CPU model (the shared helper benchmarks/_machine.py if present)."""
+    """Cores and CPU model (benchmarks/_machine.py)."""
     sys.path.insert(0, HERE)
-    try:
-        from _machine import machine as shared
-        return shared()
-    except ImportError:
-        model = "unknown"
-        try:
-            with open("/proc/cpuinfo") as fh:
-                for line in fh:
-                    if line.startswith("model name"):
-                        model = line.split(":", 1)[1].strip()
-                        break
-        except OSError:
-            pass
-        return {"cores": os.cpu_count(), "cpu": model}
+    from _machine import machine as shared
+    return shared()
 
 
 def main():
