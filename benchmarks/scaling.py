@@ -64,6 +64,7 @@ def child(n, steps, repeats):
     sim.destroy()
     if comm.rank == 0:
         print(json.dumps(res))
+    return res
 
 
 def main():
@@ -78,20 +79,22 @@ def main():
         return
     from mpi4py import MPI
     ranks = MPI.COMM_WORLD.size
-    if MPI.COMM_WORLD.rank != 0:
-        return
     rows = []
     for n in [int(v) for v in a.sizes.split(",")]:
+        if ranks > 1:
+            # under mpirun every rank runs the sizes in-process (mpirun cannot be nested);
+            # peak memory is then the process's high-water mark over the sizes so far
+            rows.append(child(n, a.steps, a.repeats))
+            continue
         cmd = [sys.executable, os.path.abspath(__file__), "--child", str(n), "--steps", str(a.steps),
                "--repeats", str(a.repeats)]
-        if ranks > 1:
-            cmd = ["mpirun", "-n", str(ranks)] + cmd
-        env = {k: v for k, v in os.environ.items() if not k.startswith(("OMPI_COMM", "OMPI_MCA_orte", "PMIX", "OMPI_FILE"))}
-        out = subprocess.run(cmd, capture_output=True, text=True, env=env)
+        out = subprocess.run(cmd, capture_output=True, text=True)
         if out.returncode != 0:
             print(out.stdout, out.stderr, file=sys.stderr)
             raise SystemExit(f"size {n} failed")
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
+    if MPI.COMM_WORLD.rank != 0:
+        return
     print(f"{'triangles':>9} {'nodes':>7} {'dt [s]':>9} {'coupled ms':>10} {'structure ms':>12} "
           f"{'wall/sim s':>10} {'peak MB':>8} {'near nodes':>10}")
     for r in rows:
