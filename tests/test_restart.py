@@ -153,3 +153,32 @@ def test_restart_on_two_ranks_equals_one_rank(reference, tmp_path):
     p0 = np.array(reference[1]["final_positions"]["sphere"])
     assert np.abs(np.array(s["final_positions"]["sphere"]) - p0).max() <= 1e-10 * np.abs(p0).max()
     assert abs(s["max_net_displacement"] - reference[1]["max_net_displacement"]) <= 1e-10
+
+
+def test_restart_through_the_sliding_cable_and_dead_load(tmp_path):
+    """The coarse attenuator (dead-load relaxation, a sliding top rope with friction, posts,
+    ropes, rigid walls): stopped after the impact began and restarted, equal to the
+    uninterrupted run (rock position and structure displacement to 1e-12)."""
+    t092 = os.path.join(ROOT, "demos", "t092.toml")
+    sets = ["barrier.mesh_size=1.0", "time.end=0.16", "output.plots=false", "output.xdmf=false",
+            "output.progress=false", "output.checkpoint_interval=0.05"]
+
+    def go(out, **kw):
+        sim = Simulation(load_scene(t092, sets), out=str(out))
+        try:
+            s = sim.run(progress=False, **kw)
+            return s, sim.structure.displacement()
+        finally:
+            sim.destroy()
+
+    s0, U0 = go(tmp_path / "full")
+    out = tmp_path / "cut"
+    with pytest.raises(RunStopped, match="--restart"):
+        go(out, stop_after=0.08)
+    s1, U1 = go(out, restart=str(out))
+    p0 = np.array(s0["final_positions"]["T092"])
+    p1 = np.array(s1["final_positions"]["T092"])
+    assert s0["max_net_displacement"] > 0.05                  # the rock is in the net by then
+    assert np.abs(p1 - p0).max() <= 1e-12 * np.abs(p0).max()
+    assert np.abs(U1 - U0).max() <= 1e-12 * np.abs(U0).max()
+    assert s1["peak_forces"]["top_rope"] == pytest.approx(s0["peak_forces"]["top_rope"], rel=1e-12)
