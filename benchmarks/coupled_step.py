@@ -50,12 +50,7 @@ def measure(n, cluster, steps, repeats, track=True, dt="5e-5"):
     s, dem, itf, dt = sim.structure, sim.dem, sim.interface, sim.dt
     if track:
         itf.track(dem)
-    x_old, v_old = [a.copy() for a in itf.pull()]
-    f = np.zeros((len(itf.nodes), 3))
-
-    def coupled():
-        s.step(dt)
-        sim._dem_advance(x_old, v_old, f, dt, 1)
+    coupled = sim.weak_step
 
     # run into contact first (the rock starts 0.15 m above the net at 10 m/s)
     t0 = time.perf_counter()

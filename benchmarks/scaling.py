@@ -39,17 +39,11 @@ def child(n, steps, repeats):
     setup = time.perf_counter() - t0
     s, dem, itf, dt = sim.structure, sim.dem, sim.interface, sim.dt
     itf.track(dem)
-    x_old, v_old = [a.copy() for a in itf.pull()]
-    f = np.zeros((len(itf.nodes), 3))
-
-    def coupled():
-        s.step(dt)
-        sim._dem_advance(x_old, v_old, f, dt, 1)
+    coupled = sim.weak_step
 
     # into contact: the sphere's surface starts 2 cm above the net at 5 m/s
     k = 0
-    while np.abs(f).sum() == 0.0 and k < 20000:
-        coupled()
+    while np.abs(coupled()).sum() == 0.0 and k < 20000:
         k += 1
     for _ in range(50):
         coupled()

@@ -550,6 +550,19 @@ class Simulation:
                 raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): rock {name!r} moves at {sp:.3g} m/s "
                                  f"> checks.max_speed = {vmax:g} m/s")
 
+    def weak_step(self):
+        """One weakly coupled step of dt outside `run` (tests, benchmarks, studies driving the
+        loop themselves): structure t_n -> t_n+1 with the interface force of t_n, then the DEM
+        with the new node positions. Returns the forces on the interface nodes of t_n+1 (a
+        reused array). The interface buffers persist between calls."""
+        if getattr(self, "_weak", None) is None:
+            x, v = self.interface.pull()
+            self._weak = (x.copy(), v.copy(), np.zeros((len(self.interface.nodes), 3)))
+        x_old, v_old, f = self._weak
+        self.structure.step(self.dt)
+        self._dem_advance(x_old, v_old, f, self.dt, 1)
+        return f
+
     def _dem_advance(self, x_old, v_old, f_avg, dt, nsub):
         """DEM from t_n to t_n+1 in nsub sub-steps; the net nodes move linearly in time."""
         dem, itf = self.dem, self.interface

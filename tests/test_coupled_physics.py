@@ -46,13 +46,10 @@ def test_rock_at_rest_reactions_equal_weights(tmp_path):
     support reactions then equal rock weight + net weight within 0.1 %."""
     sim = Simulation(load_scene(SCENE, QUIET + ["time.end=1.0", "rock.0.position=[0.1,0.31,0.05]",
                                                 "rock.0.velocity=[0,0,0]"]), out=None)
-    s, dem, itf, dt = sim.structure, sim.dem, sim.interface, sim.dt
-    x_old, v_old = [a.copy() for a in itf.pull()]
-    f = np.zeros((len(itf.nodes), 3))
+    s, dem = sim.structure, sim.dem
     ke_old, peaks = 0.0, 0
     for k in range(60000):
-        s.step(dt)
-        sim._dem_advance(x_old, v_old, f, dt, 1)
+        sim.weak_step()
         ke = s.kinetic_energy_half() + dem.kinetic_energy()
         if ke < ke_old:
             s.state.v[:] = 0.0

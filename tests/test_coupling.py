@@ -52,14 +52,11 @@ def test_momentum_conserved_through_impact(tmp_path):
     sphere-centre or surface-point lever would allow, sum |F| delta dt, is not needed): we
     assert conservation to 1e-10 relative (measured ~5e-16)."""
     sim = free_floating(tmp_path)
-    s, dem, itf, dt = sim.structure, sim.dem, sim.interface, sim.dt
-    x_old, v_old = [a.copy() for a in itf.pull()]
-    f = np.zeros((len(itf.nodes), 3))
+    s, dem, dt = sim.structure, sim.dem, sim.dt
     P0 = dem.rocks[0][0].mass * dem.vel[0].copy()
     contact_steps, worst, L0, L_worst = 0, 0.0, None, 0.0
     for k in range(sim.n_steps):
-        s.step(dt)
-        sim._dem_advance(x_old, v_old, f, dt, 1)
+        sim.weak_step()
         pn, Ln = net_momentum(s)
         pr, Lr = rock_momentum(dem, dt)
         worst = max(worst, np.linalg.norm(pn + pr - P0) / np.linalg.norm(P0))

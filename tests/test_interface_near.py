@@ -19,12 +19,9 @@ def run(track, steps=900):
     else:
         sim.interface.untrack()                                # gather every node each step
     s, dem, itf = sim.structure, sim.dem, sim.interface
-    x_old, v_old = [a.copy() for a in itf.pull()]
-    f = np.zeros((len(itf.nodes), 3))
     touched = 0
     for _ in range(steps):
-        s.step(sim.dt)
-        sim._dem_advance(x_old, v_old, f, sim.dt, 1)
+        f = sim.weak_step()
         touched = max(touched, int(np.count_nonzero(f.any(axis=1))))
     out = (s.displacement(), dem.pos.copy(), dem.vel.copy(), f.copy(), touched,
            itf.n_full_gathers, itf.n_near_gathers, len(getattr(itf, "_near", itf.nodes)), len(itf.nodes))
