@@ -10,7 +10,6 @@ import pytest
 
 from coupling.scene import load_scene
 from coupling.simulation import RunStopped, Simulation
-from coupling.strong_coupling import StrongCoupling
 from dem.cluster import Cluster
 from dem.hertz_mindlin import ContactMaterial
 from dem.system import DemSystem
@@ -164,17 +163,14 @@ def test_begin_finish_step_equals_step_and_is_affine():
 
 
 # ---------------------------------------------------------------- coupled runs
-def _run(tmp_path, extra, strong=False, name="run", **kw):
-    """Run the scene through Simulation.run; strong: the structure step is the strong step
-    (structure + DEM), the weak DEM advance is skipped (what scheme = "strong" will do)."""
-    sc = load_scene(SCENE, NEAR + list(extra))
-    sim = Simulation(sc, out=str(tmp_path / name))
+def _run(tmp_path, extra, strong=False, name="run"):
+    """Run the scene through Simulation.run, with coupling.scheme = "strong" if asked."""
+    sets = NEAR + list(extra) + (['coupling.scheme="strong"'] if strong else [])
+    sim = Simulation(load_scene(SCENE, sets), out=str(tmp_path / name))
     limit = sim._contact_node_dt()          # at the initial impact speed, as _choose_dt reports it
-    coupler = None
-    if strong:
-        coupler = StrongCoupling(sim, keep_history=True, **kw)
-        sim.structure.step = coupler.step
-        sim._dem_advance = lambda *a: None
+    coupler = sim.strong
+    if coupler is not None:
+        coupler.keep_history = True
     stopped = None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -219,7 +215,6 @@ def test_weak_and_strong_agree_at_small_dt(tmp_path):
     assert c.not_converged == 0 and (res <= c.tolerance).all() and c.max_residual == res.max()
     summ = c.summary()
     assert summ["scheme"] == "strong" and 1.0 < summ["mean_iterations"] < 5.0
-    c.destroy()
 
 
 def test_strong_stable_where_weak_blows_up(tmp_path):
@@ -245,4 +240,3 @@ def test_strong_stable_where_weak_blows_up(tmp_path):
     assert c.max_iterations_used > 2
     res = np.array([h[1] for h in c.history])
     assert np.isfinite(res).all() and (res[res > c.tolerance] < 1e-2).all()
-    c.destroy()
