@@ -434,9 +434,13 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
     nres = 1e-15 * E * A        # round-off of a tension from a strain
     for k in range(m):
         beta[k] = _log_ratio_limit(mode, fmu[k], d, fnode[k])
-        delta[k] = 0.0
         if not warm:
             state[k] = 0
+        if state[k] == 0 or beta[k] == math.inf:
+            delta[k] = 0.0
+        # else: keep the previous step's transfer as the first iterate; slip rates are
+        # smooth in time, and starting from no transfer leaves very stiff short chains
+        # slack in the trial state, where the log-tension Newton needs many iterations
     for c in range(C):
         L0[c] = Lc[c]
     converged = False
@@ -532,6 +536,24 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
             du = abs(phi[c] * dv)
             if du * alpha > 3.0:
                 alpha = 3.0 / du
+        # the same bound on the actual log-tensions: the linearisation of a slack chain
+        # (phi ~ 1/L) badly under-predicts how fast it becomes taut again
+        for _ in range(60):
+            ok_step = True
+            for c in range(C):
+                dv = 0.0
+                if c < m:
+                    dv += td[c]
+                if c > 0:
+                    dv -= td[c - 1]
+                if dv != 0.0:
+                    ut, _p, _q = _fric_u_phi(lc[c], Lc[c] + alpha * dv, A, E, spre, gch[c])
+                    if abs(ut - u[c]) > 3.0:
+                        ok_step = False
+                        break
+            if ok_step:
+                break
+            alpha *= 0.5
         if not (alpha > 0.0):
             break
         for k in range(m):
@@ -657,7 +679,7 @@ class SlidingCable:
 
     def __init__(self, X, E, A, rho, prestress=0.0, mu=0.0, no_compression=True,
                  unstretched_length=None, name="cable", friction_normal="bisector",
-                 tol=1e-10, max_iter=200, max_sweeps=20000):
+                 tol=1e-10, max_iter=25, max_sweeps=20000):
         self.name = str(name)
         X = np.asarray(X, dtype=float)
         if X.ndim != 2 or X.shape[1] != 3:

@@ -15,6 +15,7 @@ trapezoid rule in displacement increments, so the balance closes to O(dt^2).
 import numpy as np
 from mpi4py import MPI
 
+from .central_difference import cd_update
 from .nodal_state import NodalState
 
 
@@ -128,14 +129,8 @@ class Structure:
         self.dissipated = 0.0
         self.external_work = 0.0       # work of the constant point loads [J]
         self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
-        self._a = np.zeros_like(st.u)
         self._vn = np.zeros_like(st.u)
-        # per-step scratch (preallocated) and the held dofs as an index list (`free` is fixed
-        # from here on)
-        self._held = np.flatnonzero(~self.free)
-        self._half_du = np.zeros_like(st.u)
-        self._fd = np.zeros_like(st.u)
-        self._red = np.zeros(6)
+        self._red = np.zeros(6)        # per-step work sums (preallocated)
         self._after_step_hooks = [c.after_step for c in self.components if hasattr(c, "after_step")]
         self.finalized = True
 
@@ -177,55 +172,20 @@ class Structure:
     def _advance(self, dt):
         """The step after f_int(u_n) is known: velocities, work bookkeeping, displacement.
 
-        Preallocated arrays throughout and ONE allreduce per step for all work terms (the same
-        operations in the same order as the expression form, so bit-identical results)."""
+        One fused kernel pass (`central_difference.cd_update`) and ONE allreduce per step for
+        all work terms."""
         st = self.state
-        a = self._a
-        # f = f_grav + f_load + f_ext - f_int;  a = f / m
-        np.add(self.f_grav, self.f_load, out=a)
-        a += st.f_ext
-        a -= st.f_int
-        a *= self.inv_m
         al = self.damping
-        v = st.v
-        vn = self._vn
-        vprev = self._v_prev_half
-        if not self._started:
-            # start: v holds v_0; half step with damping evaluated at v_0. For the work
-            # bookkeeping the displacement increment before t_0 is zero (vprev = 0).
-            vn[:] = v
-            vprev[:] = 0.0
-            v += 0.5 * dt * (a - al * v)
-            self._started = True
-        else:
-            vprev[:] = v
-            v *= (1.0 - 0.5 * al * dt)
-            a *= dt
-            v += a
-            v /= (1.0 + 0.5 * al * dt)
-            np.add(vprev, v, out=vn)
-            vn *= 0.5
-        held = self._held
-        v[held] = 0.0
-        vn[held] = 0.0
-        # Work of a force f over [t_k, t_k+1] by the trapezoid rule in displacement,
-        # (u_k+1 - u_k) . (f_k + f_k+1) / 2 (Belytschko et al. 2000, sec. 6.2.3): exact for a
-        # constant load. Summed, step n contributes f_n . (du_n-1 + du_n)/2; the value at t_n
-        # takes back f_n . du_n / 2 (see `energies`).
-        half_du = self._half_du
-        np.add(vprev, v, out=half_du)
-        half_du *= 0.5 * dt
         red = self._red
-        red[0] = np.dot(self.f_load, half_du)
-        red[1] = np.dot(st.f_ext, half_du)
-        red[2] = np.dot(self.f_load, v)
-        red[3] = np.dot(st.f_ext, v)
+        # one fused pass: velocities, displacement and the work sums. Work of a force f over
+        # [t_k, t_k+1] by the trapezoid rule in displacement, (u_k+1 - u_k) . (f_k + f_k+1)/2
+        # (Belytschko et al. 2000, sec. 6.2.3): exact for a constant load. Summed, step n
+        # contributes f_n . (du_n-1 + du_n)/2; the value at t_n takes back f_n . du_n / 2
+        # (see `energies`). On the first step the increment before t_0 is zero.
+        cd_update(self.f_grav, self.f_load, st.f_ext, st.f_int, self.inv_m, st.m, self.free,
+                  st.u, st.v, self._v_prev_half, self._vn, dt, al, self._started, red)
+        self._started = True
         if al > 0:
-            fd = self._fd
-            np.multiply(st.m, al, out=fd)
-            fd *= vn
-            red[4] = np.dot(fd, half_du)
-            red[5] = np.dot(fd, v)
             inc = st.comm.allreduce(red) if st.comm.size > 1 else red
         else:
             inc = st.comm.allreduce(red[:4]) if st.comm.size > 1 else red[:4]
@@ -240,9 +200,6 @@ class Structure:
         else:
             self._dissip_tail = 0.0
         self._dt_last = dt
-        v_dt = self._half_du            # reused as scratch: u += dt * v
-        np.multiply(v, dt, out=v_dt)
-        st.u += v_dt
         for hook in self._after_step_hooks:
             hook(dt)
         self.time += dt

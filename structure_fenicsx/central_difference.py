@@ -1,0 +1,60 @@
+"""Central-difference update of the nodal state in one pass (Numba; plain arrays).
+
+The explicit step after the internal force f_int(u_n) is known, with lumped mass and
+mass-proportional damping alpha (Belytschko et al. 2000, sec. 6.2):
+
+    a         = (f_grav + f_load + f_ext - f_int) / m
+    v_n+1/2   = ((1 - alpha dt/2) v_n-1/2 + dt a) / (1 + alpha dt/2)
+    u_n+1     = u_n + dt v_n+1/2
+
+(the first step starts from v_0 with a half step). The same pass accumulates the work terms
+of the trapezoid rule in displacement that `Structure` needs for its energy balance. Fusing
+the ~20 array operations of the NumPy form into one loop over the dofs keeps the per-step
+cost beyond the force assembly small. Units SI: m, m/s, N, kg, s.
+"""
+from numba import njit
+
+
+@njit(cache=True)
+def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid, dt, alpha,
+              started, red):
+    """One central-difference update of the owned dofs, in place.
+
+    In: forces f_grav, f_load, f_ext, f_int [N], inv_m [1/kg] (0 on held dofs), m [kg],
+    free (bool), dt [s], alpha [1/s], started (False on the first step: v holds v_0).
+    In/out: u [m], v [m/s] (v_n-1/2 -> v_n+1/2). Out: v_prev (the previous v, 0 on the first
+    step), v_mid (v_n = the mean of the two half-step velocities; v_0 on the first step),
+    red[0:6] = f_load.du/2, f_ext.du/2, f_load.v, f_ext.v, f_damp.du/2, f_damp.v with
+    du/2 = dt (v_prev + v)/2 and f_damp = alpha m v_n (the caller reduces them over ranks).
+    """
+    for k in range(6):
+        red[k] = 0.0
+    c1 = 1.0 - 0.5 * alpha * dt
+    c2 = 1.0 + 0.5 * alpha * dt
+    for i in range(u.shape[0]):
+        a = (((f_grav[i] + f_load[i]) + f_ext[i]) - f_int[i]) * inv_m[i]
+        vi = v[i]
+        if not started:
+            vm = vi
+            vp = 0.0
+            vi = vi + 0.5 * dt * (a - alpha * vi)
+        else:
+            vp = vi
+            vi = (vi * c1 + a * dt) / c2
+            vm = 0.5 * (vp + vi)
+        if not free[i]:
+            vi = 0.0
+            vm = 0.0
+        v[i] = vi
+        v_prev[i] = vp
+        v_mid[i] = vm
+        hd = 0.5 * dt * (vp + vi)
+        red[0] += f_load[i] * hd
+        red[1] += f_ext[i] * hd
+        red[2] += f_load[i] * vi
+        red[3] += f_ext[i] * vi
+        if alpha > 0.0:
+            fd = m[i] * alpha * vm
+            red[4] += fd * hd
+            red[5] += fd * vi
+        u[i] += dt * vi
