@@ -41,6 +41,11 @@ class NetInterface:
         self.v = np.zeros((n, 3))
         own, self._loc = st.owned_mask(self.nodes)
         self._own = np.nonzero(own)[0]
+        # flat (dof) indices: fancy indexing of flat arrays is several times faster than of
+        # (n, 3) rows, and push runs every step
+        k3 = np.arange(3)
+        self._loc_flat = (3 * self._loc[:, None] + k3).ravel()
+        self._own_flat = None if len(self._own) == n else (3 * self._own[:, None] + k3).ravel()
         self.force = np.zeros((n, 3))
         # near-rock restriction (off until `track`)
         self._dem = None
@@ -108,7 +113,9 @@ class NetInterface:
         self._near_scatter = NodeScatter(st, self.nodes[self._near])
         self._nu_vec = NodeScatter.wrap(self._nu)
         self._nv_vec = NodeScatter.wrap(self._nv)
-        self._X_near = self.X[self._near]
+        self._X_near = self.X[self._near].ravel()
+        self._nx = np.zeros(3 * k)
+        self._near_flat = (3 * self._near[:, None] + np.arange(3)).ravel()
         self._pos_ref = self._dem.pos.copy()
         self._u_ref = st.u.reshape(-1, 3).copy()
 
@@ -119,9 +126,10 @@ class NetInterface:
         if self._dem is not None and not self._stale():
             self._near_scatter.gather(st.vec("u"), self._nu_vec)
             self._near_scatter.gather(st.vec("v"), self._nv_vec)
-            near = self._near
-            self.x[near] = self._X_near + self._nu.reshape(-1, 3)
-            self.v[near] = self._nv.reshape(-1, 3)
+            nf = self._near_flat
+            np.add(self._X_near, self._nu, out=self._nx)
+            self.x.reshape(-1)[nf] = self._nx
+            self.v.reshape(-1)[nf] = self._nv
             self.n_near_gathers += 1
         else:
             self._scatter.gather(st.vec("u"), self._u_vec)
@@ -136,8 +144,8 @@ class NetInterface:
 
     def push(self, forces):
         """Set the contact forces ON the nodes [N] (n, 3) as the structure's external force."""
-        f3 = self.structure.state.f_ext.reshape(-1, 3)
-        f3[self._loc] = forces[self._own]
+        f = np.ascontiguousarray(forces).reshape(-1)
+        self.structure.state.f_ext[self._loc_flat] = f if self._own_flat is None else f[self._own_flat]
 
     def min_free_node_mass(self):
         """Smallest lumped mass [kg] of a free interface node (collective), inf if none."""

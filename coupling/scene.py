@@ -84,8 +84,9 @@ TABLES = {
         "vector": Key("vec3", [0.0, -9.81, 0.0], "m/s2", "gravitational acceleration (the paper: y is vertical)"),
     },
     "output": {
-        "interval": Key("float", 0.01, "s", "time between output rows and XDMF frames", positive),
+        "interval": Key("float", 0.01, "s", "time between output rows (and XDMF frames, see xdmf_interval)", positive),
         "xdmf": Key("bool", True, "-", "write structure.xdmf (+ .h5) for ParaView"),
+        "xdmf_interval": Key("float", 0.0, "s", "time between XDMF frames, rounded to a multiple of `interval`; 0: every output row (dolfinx rewrites the whole XDMF file at each frame, so many frames cost time growing with their number)", nonneg),
         "plots": Key("bool", True, "-", "write PNG plots at the end"),
         "progress": Key("bool", True, "-", "progress bar on a terminal"),
         "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.pkl, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none", nonneg),

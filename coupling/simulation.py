@@ -300,6 +300,7 @@ class Simulation:
         s, dem, itf = self.structure, self.dem, self.interface
         dt, nsub = self.dt, self.subcycles
         every = max(1, int(round(sc["output"]["interval"] / dt)))
+        xdmf_every = every * max(1, int(round(sc["output"]["xdmf_interval"] / (every * dt))))
         ck_int = sc["output"]["checkpoint_interval"]
         ck_every = max(1, int(round(ck_int / dt))) if ck_int > 0 else 0
         ck_dir = self.out if (ck_int > 0 or restart is not None) else None
@@ -406,7 +407,7 @@ class Simulation:
                                 row.append(f)
                         if force_cols:
                             out.forces.row([t_n] + row)
-                        if xdmf is not None:
+                        if xdmf is not None and step % xdmf_every == 0:
                             xdmf.write(t_n)
                     try:
                         self._check_balance(err, cols, prev_cols, step, t_n, warned)
@@ -440,6 +441,8 @@ class Simulation:
         finally:
             if bar is not None:
                 bar.close()
+            if xdmf is not None:
+                xdmf.close()            # also on an unexpected error: the file stays readable
             if old_handlers is not None:
                 self._restore_signals(old_handlers)
         wall = loop_wall0 + time.perf_counter() - t0
@@ -459,8 +462,6 @@ class Simulation:
                 summary["final_velocities"][name] = dem.vel[i].tolist()
         out.write_summary(summary)
         out.close()
-        if xdmf is not None:
-            xdmf.close()
         if sc["output"]["plots"] and self.rank == 0:
             from .plots import make_plots
             make_plots(self.out, sc["gravity"]["vector"])

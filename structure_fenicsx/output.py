@@ -1,5 +1,6 @@
 """XDMF output of the structure's displacement for ParaView: one file, one grid per component."""
 import re
+import time
 
 from dolfinx.io import XDMFFile
 
@@ -8,14 +9,18 @@ class XdmfWriter:
     """Writes each FEM component's mesh once and its displacement at every `write(t)`.
 
     Open with `XdmfWriter(structure, "out/structure.xdmf")`; data go to the matching .h5.
-    The file is rewritten after each write, so a run that stops keeps what was written.
+    dolfinx rewrites the file after each write, so a run that stops keeps what was written.
 
     dolfinx 0.5.2 points every function grid at the FIRST mesh of the file
     (`Grid[@GridType='Uniform'][1]`); with several meshes in one file we repoint each
-    component's time series at its own mesh after every write.
+    component's time series at its own mesh. The file grows with every write, so the repoint
+    runs at most every `repoint_interval` seconds of wall time and always at `close` (a run
+    killed outright may leave the last few seconds' grids pointing at the first mesh).
     """
 
-    def __init__(self, structure, path):
+    def __init__(self, structure, path, repoint_interval=5.0):
+        self.repoint_interval = float(repoint_interval)
+        self._last_repoint = -float("inf")
         self.path = str(path)
         self.comm = structure.comm
         self.components = [c for c in structure.components if hasattr(c, "mesh")]
@@ -28,10 +33,13 @@ class XdmfWriter:
             c.pull_displacement()
             self.file.write_function(c.u, t)
         if len(self.components) > 1:
-            self.comm.Barrier()
-            if self.comm.rank == 0:
-                self._repoint()
-            self.comm.Barrier()
+            now = self.comm.bcast(time.monotonic() if self.comm.rank == 0 else None, root=0)
+            if now - self._last_repoint >= self.repoint_interval:
+                self.comm.Barrier()
+                if self.comm.rank == 0:
+                    self._repoint()
+                self.comm.Barrier()
+                self._last_repoint = now
 
     def _repoint(self):
         index = {c.u.name: k for k, c in enumerate(self.components, start=1)}

@@ -274,7 +274,7 @@ def _dp_eval(k, u, lc, L0, beta, vstar, A, E, spre, gch):
 
 
 @njit(cache=True)
-def _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, uu, slip, delta, Lam, wgt):
+def _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, uu, slip, delta, Lam, wgt, warm):
     """Exact dynamic programming on the dual of the return-mapping problem (guaranteed).
 
     Dual: maximise sum_c g_c(u_c), g_c' = Lam_c(u_c) - L0_c (Lam_c the inverse of the
@@ -283,18 +283,24 @@ def _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, uu, slip, delta, Lam, wgt):
     message k is the root of a monotone function: bracketing + safeguarded Newton) and a
     backward pass u_k = clip(v*_k, u_{k+1} - beta_k, u_{k+1} + beta_k).  Primal recovery:
     L_c = Lam_c(u_c), stick (delta_k = 0) where the clip is inactive, transfers by
-    cumulative sums.  Returns False only if a root could not be bracketed."""
+    cumulative sums.  With ``warm`` the search for v*_k starts at the previous step's v*_k
+    (held in vstar on entry) with a short first bracket: the maximisers move little per step.
+    Returns False only if a root could not be bracketed."""
     C = L0.shape[0]
     m = C - 1
     ok = True
     for k in range(C):
-        u0, _, _ = _fric_u_phi(lc[k], L0[k], A, E, spre, gch[k])
+        if warm and -700.0 < vstar[k] < 700.0:
+            u0 = vstar[k]
+            step = 1e-2
+        else:
+            u0, _, _ = _fric_u_phi(lc[k], L0[k], A, E, spre, gch[k])
+            step = 1.0
         f, df, sc = _dp_eval(k, u0, lc, L0, beta, vstar, A, E, spre, gch)
         if f == 0.0:
             vstar[k] = u0
             continue
         # bracket [lo, hi] with D(lo) > 0 > D(hi) (D decreasing)
-        step = 1.0
         if f > 0.0:
             lo = u0
             hi = u0 + step
@@ -399,7 +405,7 @@ def _set_L(L0, delta, Lc):
 @njit(cache=True)
 def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, maxit,
                 d, ls, lc, N, kap, L0, delta, beta, u, phi, ta, tb, tc, td, state, warm,
-                gch, hh, prop, nfull, P, vstar, slip):
+                gch, hh, prop, nfull, P, vstar, slip, dpw):
     """Simultaneous return mapping of all friction nodes (active-set Newton, DP fallback).
 
     Unknown delta[k]: unstretched rope moved through friction node k from chain k+1 into
@@ -452,6 +458,10 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
             converged = True
             break
         if it == maxit or not (kkt < math.inf):
+            break
+        if it >= 8 and kkt > 1.0:
+            # still a tension ratio off by a factor e after 8 iterations: the Newton is stuck
+            # (typically chains slack in the trial state); the DP below is exact and cheaper
             break
         # active-set proposal (primal-dual rule); after a few iterations only the most
         # violating change is applied per iteration (prevents cycling)
@@ -563,7 +573,8 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
                 delta[k] += alpha * td[k]
     if not converged:
         # fallback: exact dual dynamic programming (same unique solution)
-        _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, u, slip, delta, N, kap)
+        _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, u, slip, delta, N, kap, dpw[0] == 1)
+        dpw[0] = 1
         it += 1000000
         _set_L(L0, delta, Lc)
         kkt = _kkt(Lc, lc, delta, beta, A, E, spre, gch, res, nres, u, phi, P, hh)
@@ -779,6 +790,7 @@ class SlidingCable:
         self._P = np.zeros(C)
         self._vstar = np.zeros(C)
         self._slip = np.zeros(max(m, 0), dtype=np.int64)
+        self._dpw = np.zeros(1, dtype=np.int64)   # 1: _vstar holds the last step's DP maximisers
         # ghost tension g_c / L_c of the friction law (see _fric_u_phi): 1e-13 EA at the
         # reference distribution of the rope over the chains
         self._gch = 1e-13 * self.E * self.A * self._Lc.copy()
@@ -865,7 +877,8 @@ class SlidingCable:
             self._d, self._ls, self._lc, self._N, self._kap, self._L0, self._delta,
             self._beta, self._u, self._phi, self._ta, self._tb, self._tc, self._td,
             self._state, self._warm, self._gch,
-            self._hh, self._prop, self.n_full_pdas, self._P, self._vstar, self._slip)
+            self._hh, self._prop, self.n_full_pdas, self._P, self._vstar, self._slip,
+            self._dpw)
         self._warm = True
         self.last_iterations = it
         if it >= 1000000:
