@@ -101,6 +101,7 @@ TABLES = {
                       choices=("weak", "strong")),
         "max_iterations": Key("int", 20, "-", "strong coupling: iterations per step at most", positive),
         "tolerance": Key("float", 1e-8, "-", "strong coupling: relative interface residual to stop at", positive),
+        "max_residual": Key("float", 0.1, "-", "strong coupling: a step whose iterations end above this relative residual stops the run (the iteration diverged: lower time.dt)", positive),
         "subcycles": Key("float_or_str", "auto", "-", "DEM steps per structure step, or \"auto\" (from the contact step)"),
     },
     "dem": {

@@ -381,7 +381,12 @@ class Simulation:
                 if write and dem is not None:
                     self._write_rocks(out, t_n)
                 if self.strong is not None:
-                    self.strong.step(dt)
+                    it, rel = self.strong.step(dt)
+                    if not (rel <= sc["coupling"]["max_residual"]):
+                        raise RunStopped(f"strong coupling diverged at step {step} (t = {t_n:.6g} s): relative interface "
+                                         f"force residual {rel:.3g} after {it} iterations > coupling.max_residual = "
+                                         f"{sc['coupling']['max_residual']:g}; lower time.dt (the contact on the "
+                                         f"lightest net nodes limits it to ~{self.limits.get('contact-net node', math.nan):.3g} s)")
                 elif s is not None:
                     s.step(dt)
                 e_s = s.energies() if (s is not None and write) else None

@@ -187,23 +187,10 @@ def damping_ratio(e: float) -> float:
 
 
 @numba.njit(cache=True)
-def hm_force(delta, rate, vt0, vt1, vt2, n0, n1, n2, xi, R, Es, Gs, ms, gamma, mu, dt):
-    """One Hertz-Mindlin contact evaluation.
-
-    delta: overlap (m, > 0); rate: d(delta)/dt (m/s, > 0 while approaching);
-    vt*: tangential relative velocity of the body the force acts on (m/s);
-    n*: unit normal pointing towards that body; xi: (4,) contact history, updated in place:
-    xi[:3] tangential spring vector (m), xi[3] its stored energy (J); R, Es, Gs, ms: R*, E*, G*, m*; gamma: damping ratio; mu: friction; dt: step (s).
-    Returns (F_n, Ft0, Ft1, Ft2, dissipated_normal, dissipated_friction, elastic_energy) with
-    F_n >= 0 the normal force magnitude along n and Ft the tangential force (N, J).
-    """
-    sq = math.sqrt(R * delta)
-    kn = 2.0 * Es * sq
-    fe = (2.0 / 3.0) * kn * delta          # = 4/3 E* sqrt(R) delta^1.5
-    fn = fe + 2.0 * gamma * math.sqrt(ms * kn) * rate
-    if fn < 0.0:
-        fn = 0.0                           # a dashpot never pulls
-    d_n = (fn - fe) * rate * dt            # >= 0 in both branches
+def hm_tangential(fn, sq, vt0, vt1, vt2, n0, n1, n2, xi, Gs, mu, dt):
+    """Mindlin tangential spring with Coulomb limit mu * fn (fn >= 0, N), sq = sqrt(R* delta)
+    (m); the other arguments as in `hm_force` (xi updated in place).
+    Returns (Ft0, Ft1, Ft2, dissipated_friction, stored tangential energy) (N, J)."""
     # tangential spring: follow the contact frame (project, keep the length), then accumulate
     x0 = xi[0]
     x1 = xi[1]
@@ -249,6 +236,28 @@ def hm_force(delta, rate, vt0, vt1, vt2, n0, n1, n2, xi, R, Es, Gs, ms, gamma, m
     e_t = 0.5 * ft * ft / kt
     d_t = -(f0 * vt0 + f1 * vt1 + f2 * vt2) * dt - (e_t - xi[3])
     xi[3] = e_t
+    return f0, f1, f2, d_t, e_t
+
+
+@numba.njit(cache=True)
+def hm_force(delta, rate, vt0, vt1, vt2, n0, n1, n2, xi, R, Es, Gs, ms, gamma, mu, dt):
+    """One Hertz-Mindlin contact evaluation.
+
+    delta: overlap (m, > 0); rate: d(delta)/dt (m/s, > 0 while approaching);
+    vt*: tangential relative velocity of the body the force acts on (m/s);
+    n*: unit normal pointing towards that body; xi: (4,) contact history, updated in place:
+    xi[:3] tangential spring vector (m), xi[3] its stored energy (J); R, Es, Gs, ms: R*, E*, G*, m*; gamma: damping ratio; mu: friction; dt: step (s).
+    Returns (F_n, Ft0, Ft1, Ft2, dissipated_normal, dissipated_friction, elastic_energy) with
+    F_n >= 0 the normal force magnitude along n and Ft the tangential force (N, J).
+    """
+    sq = math.sqrt(R * delta)
+    kn = 2.0 * Es * sq
+    fe = (2.0 / 3.0) * kn * delta          # = 4/3 E* sqrt(R) delta^1.5
+    fn = fe + 2.0 * gamma * math.sqrt(ms * kn) * rate
+    if fn < 0.0:
+        fn = 0.0                           # a dashpot never pulls
+    d_n = (fn - fe) * rate * dt            # >= 0 in both branches
+    f0, f1, f2, d_t, e_t = hm_tangential(fn, sq, vt0, vt1, vt2, n0, n1, n2, xi, Gs, mu, dt)
     e_el = 0.4 * fe * delta + e_t
     return fn, f0, f1, f2, d_n, d_t, e_el
 

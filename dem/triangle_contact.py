@@ -40,18 +40,23 @@ Gradient of one term: d(d_sigma)/dc = n, d(d_sigma)/dX_i = -w_i n (envelope theo
 barycentric weights of the closest point on the cell), i.e. exactly the usual face / edge /
 vertex contact force F = c_sigma F_hertz n on the rock at P, -w_i F on node i.
 
-Dissipative parts (not from U): every term is a full Hertz-Mindlin contact (dem.hertz_mindlin:
-dashpot clipped at zero, tangential spring with Coulomb limit and its history) whose forces,
-dissipations and stored energies are multiplied by its coefficient c (+1 for a contact, -1 for
-a saddle).  This makes them tend to those of ONE contact when a fold flattens (2 contacts -
-1 saddle at nearly the same overlap): giving the saddle no dashpot would double the damping
-on a shallow fold (restitution 0.6 -> ~0.35 on a 1-degree fold, measured).  Price: a saddle's
-dashpot is subtracted, and on a deforming net the node velocities at the saddle and at the
-contacts differ, so the difference can be negative; where the saddles of a sphere would
-remove more dashpot power than its contacts dissipate, their dashpot forces are scaled down
-to zero net power (per sphere and step), so the normal dissipation never decreases.  The
-saddles' friction is subtracted the same way without such a guard (measured: a few 0.1 J of
-transient negative friction dissipation in the demo).  With e = 1, mu = 0 none of this acts.
+Dissipative parts (not from U).  Friction: every term has a Mindlin tangential spring with
+its own history and Coulomb limit, its force, dissipation and stored energy multiplied by its
+coefficient (the saddles' friction is subtracted; measured: a few 0.1 J of transient negative
+friction dissipation in the demo).  Normal dashpot (clipped: it never pulls):
+- no saddle term (flat, convex surfaces, separate contacts such as a sharp V): every term is
+  a full Hertz-Mindlin contact with its own dashpot, dissipative term by term;
+- with saddle terms (a concave pocket, e.g. the funnel a sphere presses into a net vertex):
+  ONE dashpot per sphere and surface, along the resultant elastic force, with the stiffness
+  of the Hertz overlap that carries that force, acting at the average of the terms' contact
+  points and surface velocities weighted by |c| x elastic force (positive node weights, so
+  a node never takes more than the whole dashpot).  Why: subtracted per-term dashpots make
+  an indefinite damping matrix; under a 100 kg sphere landing with e = 0.3 on a 0.42 kg net
+  vertex they summed to ~2.5x one contact's dashpot on that node (c dt/m = 1.25), drove it
+  at the Nyquist frequency and put +46 % energy into the coupled system (measured; now
+  3e-5).  Its dissipation, Fd * rate * dt, is >= 0; the terms' Coulomb limits use their
+  elastic force scaled by (F_el + Fd)/F_el.
+With e = 1, mu = 0 none of this acts.
 The tangential
 history is keyed by feature; a term that has no history of its own continues (one-to-one) the
 unclaimed old term of this sphere on a neighbouring feature with the most similar normal, so a
@@ -70,7 +75,7 @@ import math
 import numba
 import numpy as np
 
-from .hertz_mindlin import hm_force
+from .hertz_mindlin import hm_tangential
 from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
 MAXC = 2048  # distinct touching features per sphere kept (a larger count sets the overflow flag)
@@ -78,10 +83,10 @@ MAXC = 2048  # distinct touching features per sphere kept (a larger count sets t
 
 def new_scratch(n_nodes, n_tri):
     """Work arrays of triangle_contacts, allocated once per triangle set and reused:
-    int (MAXC, 12), float (MAXC, 17), per node (n_nodes, 2) int filled with -1 (the kernel
+    int (MAXC, 12), float (MAXC, 21), per node (n_nodes, 2) int filled with -1 (the kernel
     leaves them at -1 again), per triangle (n_tri + 1,) int stamps (the last entry: the
     counter; stamps only grow, so they never need clearing)."""
-    return (np.zeros((MAXC, 12), np.int64), np.zeros((MAXC, 17)),
+    return (np.zeros((MAXC, 12), np.int64), np.zeros((MAXC, 21)),
             np.full((n_nodes, 2), -1, np.int64), np.zeros(n_tri + 1, np.int64))
 
 
@@ -406,28 +411,33 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             if best >= 0:
                 used[best] = 1
                 hist[y] = h0 + best
-        # ---- forces: every term is a Hertz-Mindlin contact scaled by its coefficient
+        # ---- forces. Elastic: every term's Hertz force times its coefficient (the gradient
+        # of U). Normal dashpot: ONE per sphere and surface, along the resultant elastic force,
+        # at the force-weighted contact point (see the module docstring).
         ir = sph_rock[s]
         Es = par[ir, 0]
         Gs = par[ir, 1]
         gam = par[ir, 2]
         mu = par[ir, 3]
         ms = mass[ir]
-        dpos = 0.0          # dashpot power of the contacts (c > 0) ...
-        dneg = 0.0          # ... and that subtracted by the saddle terms (c < 0), times dt
+        fsum = 0.0          # sum of |c| x elastic normal force (N)
+        Ex = 0.0            # resultant elastic force on the rock (N)
+        Ey = 0.0
+        Ez = 0.0
+        Bx = 0.0            # sum |c| fe P and sum |c| fe V: the dashpot's point and surface
+        # velocity are averages with positive weights (saddle terms would make them
+        # extrapolations, ill-conditioned where the coefficients nearly cancel)
+        By = 0.0
+        Bz = 0.0
+        Ux = 0.0
+        Uy = 0.0
+        Uz = 0.0
+        nsad = 0
         for y in range(nk):
             x = gx[y]
             c = cc[x]
-            if nc == cap_h:
-                overflow = True
-                nk = y          # the terms not evaluated get no force
-                break
-            Px = gP[y, 0]
-            Py = gP[y, 1]
-            Pz = gP[y, 2]
-            nx = gn[y, 0]
-            ny = gn[y, 1]
-            nz = gn[y, 2]
+            if c < 0:
+                nsad += 1
             Vx = 0.0
             Vy = 0.0
             Vz = 0.0
@@ -439,15 +449,77 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
                 Vx += w * V[node, 0]
                 Vy += w * V[node, 1]
                 Vz += w * V[node, 2]
-            # rock material point velocity at P minus the surface's velocity at P
+            fscr[y, 17] = Vx
+            fscr[y, 18] = Vy
+            fscr[y, 19] = Vz
+            dl = r - gd[y]
+            fe = (4.0 / 3.0) * Es * math.sqrt(r) * dl * math.sqrt(dl)
+            fscr[y, 20] = fe
+            cf = c * fe
+            Ex += cf * gn[y, 0]
+            Ey += cf * gn[y, 1]
+            Ez += cf * gn[y, 2]
+            cf = abs(cf)
+            fsum += cf
+            Bx += cf * gP[y, 0]
+            By += cf * gP[y, 1]
+            Bz += cf * gP[y, 2]
+            Ux += cf * Vx
+            Uy += cf * Vy
+            Uz += cf * Vz
+        Fel = math.sqrt(Ex * Ex + Ey * Ey + Ez * Ez)
+        Fd = 0.0            # dashpot force along nb (N)
+        lam = 1.0           # normal force / elastic normal force (Coulomb limits)
+        dfac = 0.0          # Fd / fsum: term y carries |c| fe_y dfac of the dashpot
+        nbx = 0.0
+        nby = 0.0
+        nbz = 0.0
+        # without saddle terms every term is a separate contact and keeps its own dashpot
+        # (dissipative term by term); with saddles, whose subtracted dashpots can feed energy
+        # into light net nodes, the sphere gets one dashpot for the whole surface
+        patch = nsad > 0
+        if patch and Fel > 0.0 and fsum > 0.0 and gam > 0.0:
+            nbx = Ex / Fel
+            nby = Ey / Fel
+            nbz = Ez / Fel
+            inv = 1.0 / fsum
+            Px = Bx * inv
+            Py = By * inv
+            Pz = Bz * inv
             rx = Px - pos[ir, 0]
             ry = Py - pos[ir, 1]
             rz = Pz - pos[ir, 2]
-            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - Vx
-            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - Vy
-            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - Vz
+            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - Ux * inv
+            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - Uy * inv
+            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - Uz * inv
+            rate = -(vx * nbx + vy * nby + vz * nbz)
+            # the Hertz overlap and stiffness that carry the resultant force
+            db = (Fel / ((4.0 / 3.0) * Es * math.sqrt(r))) ** (2.0 / 3.0)
+            kb = 2.0 * Es * math.sqrt(r * db)
+            Fd = 2.0 * gam * math.sqrt(ms * kb) * rate
+            if Fd < -Fel:
+                Fd = -Fel                  # a dashpot never pulls
+            lam = (Fel + Fd) / Fel
+            dfac = Fd * inv
+            acc[0] += Fd * rate * dt       # >= 0
+        for y in range(nk):
+            x = gx[y]
+            c = cc[x]
+            if nc == cap_h:
+                overflow = True
+                nk = y          # the terms not evaluated get no force
+                break
+            nx = gn[y, 0]
+            ny = gn[y, 1]
+            nz = gn[y, 2]
+            # rock material point velocity at P minus the surface's velocity at P
+            rx = gP[y, 0] - pos[ir, 0]
+            ry = gP[y, 1] - pos[ir, 1]
+            rz = gP[y, 2] - pos[ir, 2]
+            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - fscr[y, 17]
+            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - fscr[y, 18]
+            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - fscr[y, 19]
             vn = vx * nx + vy * ny + vz * nz
-            rate = -vn
             o = hist[y]
             if o >= 0:
                 nh_xi[nc, 0] = h_xi[o, 0]
@@ -459,34 +531,30 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
                 nh_xi[nc, 1] = 0.0
                 nh_xi[nc, 2] = 0.0
                 nh_xi[nc, 3] = 0.0
-                if c > 0 and rate > max_rate:
-                    max_rate = rate
-            fn, f0, f1, f2, d_n, d_t, el = hm_force(
-                r - gd[y], rate, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz,
-                nh_xi[nc], r, Es, Gs, ms, gam, mu, dt)
-            if c != 1:
-                fn *= c
-                f0 *= c
-                f1 *= c
-                f2 *= c
-                d_n *= c
-                d_t *= c
-                el *= c
+                if c > 0 and -vn > max_rate:
+                    max_rate = -vn
+            dl = r - gd[y]
+            fe = fscr[y, 20]
+            sq = math.sqrt(r * dl)
+            fn = lam * fe
+            if not patch:
+                fn = fe - 2.0 * gam * math.sqrt(ms * 2.0 * Es * sq) * vn
+                if fn < 0.0:
+                    fn = 0.0               # a dashpot never pulls
+                acc[0] += c * (fn - fe) * (-vn) * dt
+            f0, f1, f2, d_t, e_t = hm_tangential(
+                fn, sq, vx - vn * nx, vy - vn * ny, vz - vn * nz,
+                nx, ny, nz, nh_xi[nc], Gs, mu, dt)
             if c < 0:
                 nneg += 1
-                dneg -= d_n
-            else:
-                dpos += d_n
             net += c
-            # elastic part of the normal force (as in hm_force), times c
-            gd[y] = c * ((2.0 / 3.0) * (2.0 * Es * math.sqrt(r * (r - gd[y]))) * (r - gd[y]))
-            fscr[y, 10] = fn
-            fscr[y, 11] = f0
-            fscr[y, 12] = f1
-            fscr[y, 13] = f2
-            fscr[y, 14] = d_n
-            fscr[y, 15] = d_t
-            fscr[y, 16] = el
+            acc[1] += c * d_t
+            e_el += c * (0.4 * fe * dl + e_t)
+            cf = c * (fn if not patch else fe)
+            dd = abs(c * fe) * dfac
+            Fx = cf * nx + dd * nbx + c * f0
+            Fy = cf * ny + dd * nby + c * f1
+            Fz = cf * nz + dd * nbz + c * f2
             nh_key[nc, 0] = ck[x, 0]
             nh_key[nc, 1] = ck[x, 1]
             nh_key[nc, 2] = ck[x, 2]
@@ -495,30 +563,6 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             nh_n[nc, 1] = ny
             nh_n[nc, 2] = nz
             nc += 1
-        # the saddle terms' dashpots are subtracted: where they would out-dissipate the
-        # contacts of this sphere (a net energy input), scale them down to zero net power
-        lam = 1.0
-        if dneg > dpos:
-            lam = dpos / dneg
-        for y in range(nk):
-            x = gx[y]
-            fn = fscr[y, 10]
-            d_n = fscr[y, 14]
-            if cc[x] < 0 and lam < 1.0:
-                fn = gd[y] + lam * (fn - gd[y])
-                d_n *= lam
-            acc[0] += d_n
-            acc[1] += fscr[y, 15]
-            e_el += fscr[y, 16]
-            nx = gn[y, 0]
-            ny = gn[y, 1]
-            nz = gn[y, 2]
-            Fx = fn * nx + fscr[y, 11]
-            Fy = fn * ny + fscr[y, 12]
-            Fz = fn * nz + fscr[y, 13]
-            rx = gP[y, 0] - pos[ir, 0]
-            ry = gP[y, 1] - pos[ir, 1]
-            rz = gP[y, 2] - pos[ir, 2]
             force[ir, 0] += Fx
             force[ir, 1] += Fy
             force[ir, 2] += Fz

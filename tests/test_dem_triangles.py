@@ -97,8 +97,10 @@ def test_moving_triangles_forces_and_moments_balance():
         f_nodes = s.triangle_node_forces()
         F, T = s.rock_force(0)
         Fc = F - s.mass[0] * s.gravity
-        scale = max(np.linalg.norm(Fc), 1e-30)
-        fmax = max(fmax, scale)
+        fmax = max(fmax, np.linalg.norm(Fc))
+        # relative to the force, floored at 1e-6 of the peak so far: a contact whose dashpot
+        # cancels its elastic force leaves round-off (1e-14 N) on both sides
+        scale = max(np.linalg.norm(Fc), 1e-6 * fmax, 1e-30)
         if s.triangle_sets[0].n_contacts > 1:
             multi += 1
         worst_f = max(worst_f, np.linalg.norm(f_nodes.sum(axis=0) + Fc) / scale)

@@ -107,6 +107,11 @@ CASES = {
     "net 100x stiffer": ("son", COARSE + ["membrane.0.Ex=2.3e9", "membrane.0.Ey=1.4e10", "membrane.0.G=8.1e9", "time.end=0.3"]),
     "grazing impact": ("son", COARSE + ["rock.0.velocity=[8,-1,0]", "rock.0.position=[-1.5,0.35,0.05]", "time.end=0.3"]),
     "impact on a vertex": ("son", COARSE + ["rock.0.position=[0,0.6,0]", "rock.0.velocity=[0,-3,0]", "time.end=0.3"]),
+    # a light centre node (0.42 kg) under a 100 kg sphere landing at rest with e = 0.3: the
+    # per-term dashpots of the funnel's faces, edges and vertex once drove this node at the
+    # Nyquist frequency (+46 % energy); one dashpot per sphere and surface removed it
+    "damped landing on a vertex, fine net": ("son", ["rock.0.position=[0.0001,0.31,0.0002]", "rock.0.velocity=[0,0,0]",
+                                                     "structure.damping=10.0", "dem.restitution=0.3", "time.end=0.5"]),
     "impact on an edge": ("son", COARSE + ["rock.0.position=[0.25,0.6,0]", "rock.0.velocity=[0,-3,0]", "time.end=0.3"]),
     "starts 5 mm into the net": ("son", COARSE + ["rock.0.position=[0,0.295,0]", "rock.0.velocity=[0,0,0]", "time.end=0.2"]),
     "dt = 0.8 x stable": ("son", COARSE + ["time.end=0.6", "time.dt=0.8x"]),
@@ -142,7 +147,7 @@ def test_case_stable_within_1_percent_or_refused(case, scenes, tmp_path):
         assert "\n" not in res and len(res) < 400
         if status == "stopped":
             assert re.search(r"at step \d+", res)
-    expected = {"dt = 1.2 x stable": "refused", "concrete E_DE = 3e10, strong": None}
+    expected = {"dt = 1.2 x stable": "refused", "concrete E_DE = 3e10, strong": "stopped"}
     if case in expected:
         if expected[case]:
             assert status == expected[case], (status, res)
