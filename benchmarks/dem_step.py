@@ -7,6 +7,9 @@ surface (10 m x 10 m, 100 x 100 squares, nodes waving vertically), two cases:
 
 Timed per step: set_triangle_nodes + step (Verlet-list check / rebuild, narrow phase, forces,
 node-force gathering) + triangle_node_forces; the structure's own node update is not timed.
+As in the coupled run, set_triangle_nodes gets a bound on the nodes' step (the structure's
+update kernel computes it at no extra cost; here from the surface's known motion), so the
+Verlet check needs no pass over the 10 201 nodes; the cases without the bound are timed too.
 dt = 5e-5 s (paper).  JIT compile time is measured apart (first calls in a fresh process; with a
 warm numba cache it is the cache load time).  Prints medians over repeats and, as its last line,
 one JSON object.
@@ -65,7 +68,7 @@ def build(case):
     return s, nodes.copy(), vel
 
 
-def run(case, steps, repeats):
+def run(case, steps, repeats, hint=True):
     """Median us/step over repeats; each impact repeat restarts from first contact so every
     timed step is in the contact phase."""
     per_step = []
@@ -86,7 +89,9 @@ def run(case, steps, repeats):
             x[:, 1] = 0.02 * np.sin(w * t + phase)
             v[:, 1] = 0.02 * w * np.cos(w * t + phase)
             t0 = time.perf_counter()
-            s.set_triangle_nodes(x, v)
+            # the node-move bound a coupling passes (the structure's update kernel computes
+            # its largest node step at no extra pass); here from the surface's known motion
+            s.set_triangle_nodes(x, v, max_move=0.02 * w * DT if hint else None)
             s.step(DT)
             f = s.triangle_node_forces()
             acc += time.perf_counter() - t0
@@ -140,16 +145,20 @@ def main():
     print(f"JIT compile (fresh cache, separate process) {jit_s:.1f} s; "
           f"first steps here {warm:.2f} s")
     res = {}
-    for case, steps in (("resting", 2000), ("impact", 1500)):
-        r = run(case, steps, repeats=5)
-        res[case] = r
-        print(f"{case:8s}: {r['us']:7.1f} us/step (median of {len(r['all'])} repeats: "
+    for case, steps, hint in (("resting", 2000, True), ("impact", 1500, True),
+                              ("resting", 2000, False), ("impact", 1500, False)):
+        r = run(case, steps, repeats=5, hint=hint)
+        res[case if hint else case + "_no_hint"] = r
+        label = case if hint else case + " (no node-move bound: a pass over all nodes)"
+        print(f"{label:8s}: {r['us']:7.1f} us/step (median of {len(r['all'])} repeats: "
               + ", ".join(f"{u:.1f}" for u in r["all"]) + f"); mean contacts {r['contacts']:.1f}"
               f" (max {r['max_contacts']}), pair-list rebuilds {r['rebuilds']} in "
               f"{r['steps']} steps, pairs {r['pairs']}")
     out = {"dem_step_us": round(max(res["resting"]["us"], res["impact"]["us"]), 2),
            "dem_step_resting_us": round(res["resting"]["us"], 2),
            "dem_step_impact_us": round(res["impact"]["us"], 2),
+           "dem_step_resting_no_hint_us": round(res["resting_no_hint"]["us"], 2),
+           "dem_step_impact_no_hint_us": round(res["impact_no_hint"]["us"], 2),
            "jit_s": round(jit_s, 2), "spheres": 100, "triangles": 2 * N_SQ * N_SQ,
            "nodes": (N_SQ + 1) ** 2, "dt": DT, "machine": machine(), "ranks": 1}
     print(json.dumps(out))

@@ -53,6 +53,7 @@ class NetInterface:
         self._last_advance = None
         self.n_full_gathers = 0
         self.n_near_gathers = 0
+        self.last_pull_full = True       # the last pull gathered every node
 
     # -- near-rock restriction ------------------------------------------------------------
     def track(self, dem, margin=None):
@@ -131,12 +132,14 @@ class NetInterface:
             self.x.reshape(-1)[nf] = self._nx
             self.v.reshape(-1)[nf] = self._nv
             self.n_near_gathers += 1
+            self.last_pull_full = False
         else:
             self._scatter.gather(st.vec("u"), self._u_vec)
             self._scatter.gather(st.vec("v"), self._v_vec)
             np.add(self.X, self._u.reshape(-1, 3), out=self.x)
             self.v[:] = self._v.reshape(-1, 3)
             self.n_full_gathers += 1
+            self.last_pull_full = True
             if self._dem is not None:
                 self._build_near()
         self._last_advance = getattr(self.structure, "advances", None)

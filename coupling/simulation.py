@@ -577,12 +577,16 @@ class Simulation:
                 dem.step(dt / nsub)
             return
         x_new, v_new = itf.pull()
+        # after a near-only gather the DEM's nodes moved by at most the structure's largest
+        # node step (far nodes keep their values): a bound that spares the DEM a node pass
+        hint = None if itf.last_pull_full else self.structure.max_node_step * (1.0 + 1e-9) + 1e-12
         f_avg[:] = 0.0
         h = dt / nsub
         for k in range(1, nsub + 1):
             a = k / nsub
             xk = x_new if k == nsub else (1 - a) * x_old + a * x_new
-            dem.set_triangle_nodes(np.ascontiguousarray(xk), np.ascontiguousarray(v_new), self.net_set)
+            dem.set_triangle_nodes(np.ascontiguousarray(xk), np.ascontiguousarray(v_new), self.net_set,
+                                   None if hint is None else hint / nsub)
             dem.step(h)
             f_avg += dem.triangle_node_forces(self.net_set)
         if nsub > 1:

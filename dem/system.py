@@ -195,10 +195,12 @@ class DemSystem:
         self._forces_valid = False
 
     # ------------------------------------------------------------------ stepping
-    def set_triangle_nodes(self, x, v=None, set_id=0):
+    def set_triangle_nodes(self, x, v=None, set_id=0, max_move=None):
         """Node positions x (n_nodes,3) m and velocities v (n_nodes,3) m/s of a triangle set,
-        for the time the next step(dt) ends at.  Arrays are referenced, not copied."""
-        self.triangle_sets[set_id].set_nodes(x, v)
+        for the time the next step(dt) ends at.  Arrays are referenced, not copied.
+        max_move (m): optional bound on every node's displacement since the previous call
+        (see TriangleSet.set_nodes)."""
+        self.triangle_sets[set_id].set_nodes(x, v, max_move)
 
     def _contact_forces(self, dt):
         rate = 0.0

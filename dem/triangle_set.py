@@ -85,6 +85,7 @@ class TriangleSet:
         # and the kernel's work arrays
         self._kernel = _KernelData(t, x.shape[0])
         self._x_ref = x.copy()
+        self._move_bound = np.inf      # summed max_move hints since the pair-list build (m)
         self.v = np.zeros_like(x) if velocities is None else \
             _as_nodes(velocities, x.shape[0], "velocities", name).copy()
         self.moving = bool(moving)
@@ -104,14 +105,22 @@ class TriangleSet:
         self.reset_contacts(0)
 
     # ---- state the coupling updates
-    def set_nodes(self, x, v=None):
+    def set_nodes(self, x, v=None, max_move=None):
         """Take node positions x (n,3) m and velocities v (n,3) m/s.  C-contiguous float64
         arrays are referenced, not copied: update them in place or pass new ones, but do not
-        change them during a step."""
-        self.x = _as_nodes(x, self.x.shape[0], "node positions", self.name)
-        if v is not None:
+        change them during a step.  max_move (m): optional upper bound on how far any node
+        moved since the previous call (a coupling gets it free from its structure update);
+        while the bounds summed since the pair list was built stay below the skin left over
+        by the spheres, the pair list is kept without a pass over the nodes."""
+        if x is not self.x:
+            self.x = _as_nodes(x, self.x.shape[0], "node positions", self.name)
+        if v is not None and v is not self.v:
             self.v = _as_nodes(v, self.x.shape[0], "node velocities", self.name)
         self._nodes_set = True
+        if max_move is None or not (max_move >= 0.0):
+            self._move_bound = np.inf
+        else:
+            self._move_bound += max_move
 
     @property
     def n_nodes(self):
@@ -137,6 +146,7 @@ class TriangleSet:
                                                self._nt_tri, self._stamp, self.n_rebuilds)
         self._pairs = (off, tri)
         np.copyto(self._x_ref, self.x)
+        self._move_bound = 0.0
         self._s_ref = sph_x.copy()
         self._skin_used = skin
         # contact terms (features with a non-zero coefficient, dem.triangle_contact): at most
@@ -167,9 +177,15 @@ class TriangleSet:
         if self._pairs is None:
             self._rebuild(sph_x, sph_r, skin)
         else:
-            # pair list valid while sphere + node displacement since the build < skin
-            if not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref, self._skin_used,
-                                   self.moving or self._nodes_set):
+            # pair list valid while sphere + node displacement since the build < skin; a
+            # node-move bound from the caller spares the pass over the nodes
+            check = self.moving or self._nodes_set
+            if check and self._move_bound < np.inf:
+                if not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref,
+                                       self._skin_used - self._move_bound, False):
+                    self._rebuild(sph_x, sph_r, skin)
+            elif not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref, self._skin_used,
+                                     check):
                 self._rebuild(sph_x, sph_r, skin)
         self._nodes_set = False
         off, tri = self._pairs

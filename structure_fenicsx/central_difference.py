@@ -25,10 +25,13 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     In/out: u [m], v [m/s] (v_n-1/2 -> v_n+1/2). Out: v_prev (the previous v, 0 on the first
     step), v_mid (v_n = the mean of the two half-step velocities; v_0 on the first step),
     red[0:6] = f_load.du/2, f_ext.du/2, f_load.v, f_ext.v, f_damp.du/2, f_damp.v with
-    du/2 = dt (v_prev + v)/2 and f_damp = alpha m v_n (the caller reduces them over ranks).
+    du/2 = dt (v_prev + v)/2 and f_damp = alpha m v_n (the caller reduces them over ranks);
+    red[6] = the largest squared node displacement of this step, |dt v_node|^2 [m^2] (dofs are
+    node-major, three per node: the coupling uses it as a bound for the DEM's pair list).
     """
-    for k in range(6):
+    for k in range(7):
         red[k] = 0.0
+    s2 = 0.0
     c1 = 1.0 - 0.5 * alpha * dt
     c2 = 1.0 + 0.5 * alpha * dt
     for i in range(u.shape[0]):
@@ -58,3 +61,8 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
             red[4] += fd * hd
             red[5] += fd * vi
         u[i] += dt * vi
+        s2 += (dt * vi) * (dt * vi)
+        if i % 3 == 2:
+            if s2 > red[6]:
+                red[6] = s2
+            s2 = 0.0

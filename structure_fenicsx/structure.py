@@ -130,7 +130,8 @@ class Structure:
         self.external_work = 0.0       # work of the constant point loads [J]
         self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
         self._vn = np.zeros_like(st.u)
-        self._red = np.zeros(6)        # per-step work sums (preallocated)
+        self._red = np.zeros(7)        # per-step work sums and the largest node step
+        self.max_node_step = np.inf    # largest node displacement of the last step [m]
         self._after_step_hooks = [c.after_step for c in self.components if hasattr(c, "after_step")]
         self.finalized = True
 
@@ -185,10 +186,13 @@ class Structure:
         cd_update(self.f_grav, self.f_load, st.f_ext, st.f_int, self.inv_m, st.m, self.free,
                   st.u, st.v, self._v_prev_half, self._vn, dt, al, self._started, red)
         self._started = True
-        if al > 0:
-            inc = st.comm.allreduce(red) if st.comm.size > 1 else red
+        if st.comm.size > 1:
+            inc = st.comm.allreduce(red[:6] if al > 0 else red[:4])
+            step2 = st.comm.allreduce(red[6], op=MPI.MAX)
         else:
-            inc = st.comm.allreduce(red[:4]) if st.comm.size > 1 else red[:4]
+            inc = red[:6] if al > 0 else red[:4]
+            step2 = red[6]
+        self.max_node_step = float(np.sqrt(step2))
         self._work_inc = inc[:2].copy()
         self._work_tail = inc[2:4] * 0.5 * dt
         self.external_work += inc[0]

@@ -1,0 +1,74 @@
+"""The node-move bound that spares the DEM's Verlet check a pass over the nodes: the
+structure reports its largest node step exactly, and a DEM run given honest bounds is
+bit-identical to one that checks every node (the pair lists are sorted, so rebuilding at
+other steps cannot change a sum)."""
+import numpy as np
+from mpi4py import MPI
+
+from dem.cluster import Cluster
+from dem.hertz_mindlin import ContactMaterial
+from dem.system import DemSystem
+from meshes.flat_net import rectangle
+from structure_fenicsx.membrane import Membrane
+from structure_fenicsx.structure import Structure
+
+ROCK = ContactMaterial(1e7, 0.25, friction=0.4, restitution=0.6)
+NET = ContactMaterial(1e7, 0.25)
+
+
+def _run(hint, steps=3000, dt=2e-5):
+    k = np.linspace(-1.0, 1.0, 21)
+    X, Z = np.meshgrid(k, k, indexing="ij")
+    nodes = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
+    m = len(k)
+    i, j = np.meshgrid(np.arange(m - 1), np.arange(m - 1), indexing="ij")
+    a = (i * m + j).ravel()
+    tris = np.concatenate([np.stack([a, a + m, a + m + 1], 1), np.stack([a, a + m + 1, a + 1], 1)])
+    s = DemSystem(gravity=(0, -9.81, 0))
+    cl = Cluster.from_spheres([[0, 0, 0], [0.15, 0.05, 0.0], [-0.1, 0.0, 0.12]],
+                              [0.12, 0.1, 0.09], density=2500.0, resolution=40)
+    s.add_rock(cl, ROCK, position=(0.05, 0.25, 0.02), velocity=(0.8, -3.0, -0.3),
+               angular_velocity=(5.0, 3.0, -12.0))
+    x = nodes.copy()
+    v = np.zeros_like(x)
+    s.add_triangle_set(x, tris, NET, velocities=v)
+    ts = s.triangle_sets[0]
+    w = 2 * np.pi * 15.0                  # fast 3 cm waves: the bound forces rebuilds
+    phase = 3.0 * nodes[:, 0]
+    F = np.empty((steps, 3))
+    for n in range(steps):
+        t = (n + 1) * dt
+        x_prev = x.copy()
+        x[:, 1] = 0.03 * np.sin(w * t + phase)
+        v[:, 1] = 0.03 * w * np.cos(w * t + phase)
+        move = float(np.linalg.norm(x - x_prev, axis=1).max()) if hint else None
+        s.set_triangle_nodes(x, v, max_move=move)
+        s.step(dt)
+        F[n] = s.rock_force(0)[0]
+    return F, ts.n_rebuilds, s
+
+
+def test_honest_bounds_give_bit_identical_results():
+    F0, r0, s0 = _run(hint=False)
+    F1, r1, s1 = _run(hint=True)
+    assert np.abs(F0).max() > 100.0                    # a real impact on the moving surface
+    assert r1 >= r0 and r1 > 1                         # the bound is conservative
+    assert np.array_equal(F0, F1)
+    assert np.array_equal(s0.pos, s1.pos) and np.array_equal(s0.vel, s1.vel)
+
+
+def test_structure_reports_its_largest_node_step():
+    X, cells, edge = rectangle(6, 6, 1.0, 1.0)
+    s = Structure(X, MPI.COMM_WORLD)
+    s.add(Membrane(cells, 8.6e-3, 581.4, 0.23e8, 1.40e8, 0.81e8, 0.3, prestress=(1e4, 1e4, 0)))
+    s.fix(edge)
+    s.gravity = np.array([0.0, 0.0, -9.81])
+    s.finalize()
+    dt = 0.5 * s.stable_dt()[0]
+    for _ in range(50):
+        u0 = s.displacement().copy()
+        s.step(dt)
+        true = float(np.linalg.norm(s.displacement() - u0, axis=1).max())
+        assert true > 0.0
+        assert abs(s.max_node_step - true) <= 1e-9 * true
+    s.destroy()
