@@ -390,6 +390,160 @@ def _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, uu, slip, delta, Lam, wgt, w
 
 
 @njit(cache=True)
+def _group_root(a, b, lc, L0, A, E, spre, gch, off, Lam, wgt, u0):
+    """Tension of the group of chains a..b joined by slipping nodes (u_j = u + off[j]).
+
+    Root in u of F(u) = sum_j Lam_j(u + off_j) - L0_j (Lam_j the inverse friction law,
+    `_fric_inverse`).  F is convex and decreasing in the tension T = e^u (Lam_j is convex
+    in P_j, taut and slack branch alike), so Newton in T converges monotonically from
+    below; from above its step lands below the root (or at T <= 0), and is then raised to
+    the rigorous lower bound T_lo = sum_j g_j e^(-off_j) / sum_j L0_j (Lam_j(P) >= g_j/P).
+    Writes Lam[a..b] (rope-conserving to round-off) and wgt = -dL/du; returns u."""
+    G = 0.0
+    S0 = 0.0
+    for j in range(a, b + 1):
+        G += gch[j] * math.exp(-off[j])
+        S0 += L0[j]
+    lo = math.log(G / S0)           # F(lo) >= 0
+    u = u0 if u0 > lo else lo
+    fresh = False                   # Lam, wgt hold the values at u
+    for _ in range(100):
+        F = 0.0
+        Fu = 0.0
+        sc = 0.0
+        for j in range(a, b + 1):
+            L, dL = _fric_inverse(lc[j], u + off[j], A, E, spre, gch[j])
+            Lam[j] = L
+            wgt[j] = -dL
+            F += L - L0[j]
+            Fu += dL
+            sc += L + L0[j]
+        fresh = True
+        if F == 0.0 or abs(F) <= 1e-16 * sc or not (Fu < 0.0):
+            break
+        x = -F / Fu                 # u-Newton step; the T-Newton step is log(1 + x)
+        if F > 0.0:
+            lo = u
+            un = u + math.log1p(x)  # monotone from below
+            if not (un > u + 4e-16 * (1.0 + abs(u))):
+                break               # no more progress (round-off)
+        else:
+            un = u + math.log1p(x) if x > -1.0 else lo
+            if un < lo:
+                un = lo
+            if not (un < u):
+                break
+        u = un
+        fresh = False
+    R = 0.0
+    W = 0.0
+    for j in range(a, b + 1):
+        if not fresh:
+            L, dL = _fric_inverse(lc[j], u + off[j], A, E, spre, gch[j])
+            Lam[j] = L
+            wgt[j] = -dL
+        R += Lam[j] - L0[j]
+        W += wgt[j]
+    if W > 0.0:
+        for j in range(a, b + 1):
+            Lam[j] -= R * (wgt[j] / W)
+    return u
+
+
+@njit(cache=True)
+def _as_solve(lc, L0, beta, A, E, spre, gch, res, nres, state, delta, uu, off, Lam, wgt,
+              chg, maxas, nfull):
+    """Active-set iteration with exact per-group tensions (start: slip pattern ``state``).
+
+    For a slip pattern the chains joined by slipping nodes form groups whose log-tensions
+    differ by the fixed +-beta_k; each group's tension is one monotone 1-D root
+    (`_group_root`), the transfers follow by cumulative sums.  The pattern is then
+    corrected (primal-dual rule: a stick node with |u_k - u_k+1| > beta_k slips, a slipping
+    node whose transfer has the wrong sign sticks, unless that transfer is below the
+    round-off ``res`` [m] of a length; after ``nfull`` rounds only the worst violation per
+    round).  The tests are exact (no tolerance on |u_k - u_k+1| - beta_k): in the all-slack
+    regime the KKT allowance is O(1) in log units and would accept other patterns, which
+    move slack rope by up to ~1 mm.  Unlike the Newton in the transfers, no step linearises
+    ln P across the slack/taut kink.  The caller still runs the full KKT check.  Returns
+    the number of rounds, -1 if no consistent pattern was found within ``maxas`` rounds."""
+    C = L0.shape[0]
+    m = C - 1
+    for k in range(m):
+        if beta[k] == math.inf:
+            state[k] = 0
+        chg[k] = 1
+    for c in range(C):
+        uu[c] = math.nan
+    for it in range(maxas):
+        a = 0
+        for c in range(C):
+            if c == m or state[c] == 0:
+                same = it > 0           # pattern of nodes a-1..c unchanged: keep
+                for k in range(max(a - 1, 0), min(c + 1, m)):
+                    if chg[k] != 0:
+                        same = False
+                if not same:
+                    off[c] = 0.0
+                    for j in range(c - 1, a - 1, -1):
+                        off[j] = off[j + 1] + state[j] * beta[j]
+                    u0 = uu[c]          # last round's value at the group end, if any
+                    if not (u0 == u0):
+                        # first guess: one Newton step in u from the trial lengths
+                        s1 = 0.0
+                        s2 = 0.0
+                        for j in range(a, c + 1):
+                            uj, pj, _p = _fric_u_phi(lc[j], L0[j], A, E, spre, gch[j])
+                            s1 += (uj - off[j]) / pj
+                            s2 += 1.0 / pj
+                        u0 = s1 / s2
+                    ur = _group_root(a, c, lc, L0, A, E, spre, gch, off, Lam, wgt, u0)
+                    for j in range(a, c + 1):
+                        uu[j] = ur + off[j]
+                a = c + 1
+        acc = 0.0
+        best = -1
+        bestv = 0.0
+        nviol = 0
+        for k in range(m):
+            chg[k] = 0
+            st = state[k]
+            acc += Lam[k] - L0[k]
+            if st == 0:
+                delta[k] = 0.0
+                acc = 0.0
+                v = abs(uu[k] - uu[k + 1]) - beta[k]
+            else:
+                delta[k] = acc
+                v = -1.0
+                if acc * st < 0.0:
+                    if abs(acc) <= res:
+                        delta[k] = 0.0  # round-off: a stick at the limit
+                    else:
+                        v = abs(acc) * (1.0 / wgt[k] + 1.0 / wgt[k + 1])
+            if v > 0.0:
+                nviol += 1
+                if v > bestv:
+                    bestv = v
+                    best = k
+                chg[k] = 1              # marks a proposal
+        if nviol == 0:
+            return it + 1
+        if it == maxas - 1:
+            break
+        # correct the pattern (after nfull rounds only the worst violation)
+        for k in range(m):
+            if chg[k] != 0:
+                chg[k] = 0
+                if it < nfull or k == best:
+                    if state[k] == 0:
+                        state[k] = 1 if uu[k] > uu[k + 1] else -1
+                    else:
+                        state[k] = 0
+                    chg[k] = 1
+    return -1
+
+
+@njit(cache=True)
 def _set_L(L0, delta, Lc):
     C = L0.shape[0]
     m = C - 1
@@ -405,7 +559,7 @@ def _set_L(L0, delta, Lc):
 @njit(cache=True)
 def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, maxit,
                 d, ls, lc, N, kap, L0, delta, beta, u, phi, ta, tb, tc, td, state, warm,
-                gch, hh, prop, nfull, P, vstar, slip, dpw):
+                gch, hh, prop, nfull, P, vstar, slip, dpw, st0, maxas):
     """Simultaneous return mapping of all friction nodes (active-set Newton, DP fallback).
 
     Unknown delta[k]: unstretched rope moved through friction node k from chain k+1 into
@@ -420,11 +574,15 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
     (Phi_c' -> -inf as L_c -> 0: a barrier), so the solution is unique, has L_c > 0, and is
     independent of the node numbering.  Its Hessian is a tridiagonal M-matrix; a primal-dual
     active-set (semismooth Newton) method solves it.  The iterate is accepted only if it
-    passes the full KKT check (`_kkt`); otherwise the exact dual dynamic programming
-    `_dp_solve` is used, and if even that is not accepted the previous committed state is
-    kept (no transfer).
+    passes the full KKT check (`_kkt`).  If the Newton fails (typically chains slack in the
+    trial state, where linearising ln P mispredicts the step by orders of magnitude), the
+    active-set iteration with exact group tensions `_as_solve` is tried from the start
+    pattern (``maxas`` rounds, 0: skip), then the exact dual dynamic programming
+    `_dp_solve`, and if even that is not accepted the previous committed state is kept
+    (no transfer).
     Returns (dissipated energy, friction work, iterations, converged); iterations is
-    + 1e6 if the DP fallback ran, + 2e6 if the previous state was kept.
+    + 10000 + 100 * rounds if `_as_solve` ran, + 1e6 if the DP fallback ran, + 2e6 if the
+    previous state was kept.
     Lc is overwritten with the new state; state[k] in {-1, 0, +1}.
     """
     C = Lc.shape[0]
@@ -449,6 +607,8 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
         # slack in the trial state, where the log-tension Newton needs many iterations
     for c in range(C):
         L0[c] = Lc[c]
+    for k in range(m):
+        st0[k] = state[k]
     converged = False
     it = 0
     for it in range(maxit + 1):
@@ -459,9 +619,9 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
             break
         if it == maxit or not (kkt < math.inf):
             break
-        if it >= 8 and kkt > 1.0:
-            # still a tension ratio off by a factor e after 8 iterations: the Newton is stuck
-            # (typically chains slack in the trial state); the DP below is exact and cheaper
+        if it >= 4 and kkt > 1.0:
+            # still a tension ratio off by a factor e after 4 iterations: the Newton is stuck
+            # (typically chains slack in the trial state); `_as_solve` below is cheaper
             break
         # active-set proposal (primal-dual rule); after a few iterations only the most
         # violating change is applied per iteration (prevents cycling)
@@ -571,6 +731,20 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
                 delta[k] = 0.0
             else:
                 delta[k] += alpha * td[k]
+    if not converged and maxas > 0:
+        # second try: active-set iteration with exact group tensions, from the start pattern
+        for k in range(m):
+            state[k] = st0[k]
+        # (full pattern updates cycle in the all-slack cases: one change per round after
+        # the first)
+        nas = _as_solve(lc, L0, beta, A, E, spre, gch, res, nres, state, delta, u, P, N,
+                        kap, prop, maxas, 1)
+        it += 10000 + 100 * (nas if nas > 0 else maxas)
+        if nas > 0:
+            _set_L(L0, delta, Lc)
+            kkt = _kkt(Lc, lc, delta, beta, A, E, spre, gch, res, nres, u, phi, P, hh)
+            if kkt <= tol:
+                converged = True
     if not converged:
         # fallback: exact dual dynamic programming (same unique solution)
         _dp_solve(lc, L0, beta, A, E, spre, gch, vstar, u, slip, delta, N, kap, dpw[0] == 1)
@@ -790,6 +964,8 @@ class SlidingCable:
         self._P = np.zeros(C)
         self._vstar = np.zeros(C)
         self._slip = np.zeros(max(m, 0), dtype=np.int64)
+        self._st0 = np.zeros(max(m, 0), dtype=np.int64)
+        self.max_active_set = 30      # rounds of `_as_solve` before the DP fallback
         self._dpw = np.zeros(1, dtype=np.int64)   # 1: _vstar holds the last step's DP maximisers
         # ghost tension g_c / L_c of the friction law (see _fric_u_phi): 1e-13 EA at the
         # reference distribution of the rope over the chains
@@ -878,7 +1054,7 @@ class SlidingCable:
             self._beta, self._u, self._phi, self._ta, self._tb, self._tc, self._td,
             self._state, self._warm, self._gch,
             self._hh, self._prop, self.n_full_pdas, self._P, self._vstar, self._slip,
-            self._dpw)
+            self._dpw, self._st0, self.max_active_set)
         self._warm = True
         self.last_iterations = it
         if it >= 1000000:

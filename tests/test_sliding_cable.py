@@ -513,3 +513,46 @@ def test_barrier_dead_load_relaxation_with_friction(spre):
     assert N.min() > 100.0                      # taut all along, no collapse
     assert cab.n_not_converged == 0 and cab.n_kept_state == 0
     s.destroy()
+
+
+def test_solver_paths_agree_with_exact_dp_on_a_stiff_nearly_slack_rope():
+    """The T092 top rope regime: E A = 1.86e7 N, 0.5 m chains carrying ~20-700 N (elastic
+    elongation 1e-6..2e-5 m) while the nodes move ~1 mm per step, so chains go slack in the
+    trial state. Every step, the default solver (Newton, then the active-set iteration with
+    exact group tensions, then the DP) must give the unique solution of the DP alone, and
+    the fast paths must carry most steps."""
+    n = 40
+    X = np.column_stack([np.linspace(0.0, 19.5, n), np.zeros(n), np.zeros(n)])
+    X[1:-1, 1] = -0.05 * np.sin(np.linspace(0, math.pi, n))[1:-1]      # a slight sag
+    kw = dict(E=1.13e11, A=1.645e-4, rho=7850.0, mu=0.25, unstretched_length=None)
+    L = float(np.linalg.norm(np.diff(X, axis=0), axis=1).sum()) * (1 - 2e-5)
+    kw["unstretched_length"] = L
+    fast = SlidingCable(X, **kw)
+    ref = SlidingCable(X, **kw)
+    ref.max_iter = 0
+    ref.max_active_set = 0
+    rng = np.random.default_rng(3)
+    x = X.copy()
+    drift = np.zeros_like(X)
+    worst = worst_n = 0.0
+    paths = {"newton": 0, "active set": 0, "dp": 0}
+    for k in range(400):
+        drift[1:-1] = 0.9 * drift[1:-1] + 1e-3 * rng.standard_normal((n - 2, 3))
+        x = x + drift
+        x[[0, -1]] = X[[0, -1]]
+        ref.set_state(fast.get_state())
+        ref._warm, ref._delta[:] = fast._warm, fast._delta
+        fast.update(x)
+        ref.update(x)
+        worst = max(worst, float(np.abs(fast.chain_unstretched_lengths - ref.chain_unstretched_lengths).max()))
+        Nf, Nr = fast.tension(x), ref.tension(x)
+        worst_n = max(worst_n, float(np.abs(Nf - Nr).max() / max(Nr.max(), 1.0)))
+        it = fast.last_iterations
+        paths["dp" if it >= 1000000 else ("active set" if it >= 10000 else "newton")] += 1
+    # the KKT test accepts 1e-10 in log-tension: on a slack chain (-d ln P/dL ~ 1/L) that is
+    # ~1e-10 m of rope; the forces agree to round-off
+    assert worst <= 1e-10, worst
+    assert worst_n <= 1e-9, worst_n
+    print(paths, worst, worst_n)
+    assert paths["active set"] > 0                        # the regime is really reached
+    assert paths["dp"] <= 0.05 * sum(paths.values()), paths
