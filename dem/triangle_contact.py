@@ -193,7 +193,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
     Adds to force/torque (rocks) and writes node_force (N) after clearing the touched[:n_touched]
     rows of the previous step.  Old history h_* (per sphere offsets h_off, keys (kind, a, b,
     tri), normals, spring vectors) is read; the new one nh_* written (every term with a
-    non-zero coefficient).
+    non-zero coefficient); keys (kind, a, b, tri, coefficient).
     acc (4,): += normal-dashpot dissipation, += friction dissipation (J), = elastic energy (J),
     += work done on the nodes by the contact forces, sum f_i . v_i dt (J).
     iscr, fscr, nscr, tstamp: the work arrays of new_scratch (reused between calls).
@@ -411,6 +411,11 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             if best >= 0:
                 used[best] = 1
                 hist[y] = h0 + best
+        # an old spring no new term continues is gone with its stored energy: book it as
+        # friction dissipation (the balance then closes; a saddle's spring counts negative)
+        for o in range(nold):
+            if used[o] == 0:
+                acc[1] += h_key[h0 + o, 4] * h_xi[h0 + o, 3]
         # ---- forces. Elastic: every term's Hertz force times its coefficient (the gradient
         # of U). Normal dashpot: ONE per sphere and surface, along the resultant elastic force,
         # at the force-weighted contact point (see the module docstring).
@@ -522,6 +527,10 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             vn = vx * nx + vy * ny + vz * nz
             o = hist[y]
             if o >= 0:
+                if h_key[o, 4] != c:
+                    # continued with another coefficient: its stored energy counts c/c_old
+                    # times; book the difference
+                    acc[1] += (h_key[o, 4] - c) * h_xi[o, 3]
                 nh_xi[nc, 0] = h_xi[o, 0]
                 nh_xi[nc, 1] = h_xi[o, 1]
                 nh_xi[nc, 2] = h_xi[o, 2]
@@ -559,6 +568,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             nh_key[nc, 1] = ck[x, 1]
             nh_key[nc, 2] = ck[x, 2]
             nh_key[nc, 3] = ck[x, 3]
+            nh_key[nc, 4] = c
             nh_n[nc, 0] = nx
             nh_n[nc, 1] = ny
             nh_n[nc, 2] = nz

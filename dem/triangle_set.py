@@ -131,8 +131,8 @@ class TriangleSet:
         self._pairs = None
         self._ns = n_spheres
         z = np.zeros(n_spheres + 1, dtype=np.int64)
-        self._h = (z, np.zeros((0, 4), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
-        self._nh = (z.copy(), np.zeros((0, 4), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+        self._h = (z, np.zeros((0, 5), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
+        self._nh = (z.copy(), np.zeros((0, 5), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
         self._touched = np.zeros(0, np.int64)
         self._touched_new = np.zeros(0, np.int64)
         self._n_touched = 0
@@ -158,7 +158,7 @@ class TriangleSet:
             # grow both history buffers (keep the old contacts' content)
             def grow(h):
                 o, k, n, x = h
-                k2 = np.zeros((cap, 4), np.int64); k2[:k.shape[0]] = k
+                k2 = np.zeros((cap, 5), np.int64); k2[:k.shape[0]] = k
                 n2 = np.zeros((cap, 3)); n2[:n.shape[0]] = n
                 x2 = np.zeros((cap, 4)); x2[:x.shape[0]] = x
                 return o, k2, n2, x2
