@@ -544,6 +544,18 @@ def _as_solve(lc, L0, beta, A, E, spre, gch, res, nres, state, delta, uu, off, L
 
 
 @njit(cache=True)
+def _dchain(td, c, m):
+    """Change of chain c's unstretched length for node transfers td (L_c = L0_c + td_c -
+    td_c-1, m = number of friction nodes)."""
+    dv = 0.0
+    if c < m:
+        dv += td[c]
+    if c > 0:
+        dv -= td[c - 1]
+    return dv
+
+
+@njit(cache=True)
 def _set_L(L0, delta, Lc):
     C = L0.shape[0]
     m = C - 1
@@ -696,11 +708,7 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
         # step control: unstretched lengths stay positive, log-tensions change by <= 3
         alpha = 1.0
         for c in range(C):
-            dv = 0.0
-            if c < m:
-                dv += td[c]
-            if c > 0:
-                dv -= td[c - 1]
+            dv = _dchain(td, c, m)
             if dv < 0.0 and Lc[c] + alpha * dv <= 0.5 * Lc[c]:
                 alpha = 0.5 * Lc[c] / (-dv)
             du = abs(phi[c] * dv)
@@ -711,11 +719,7 @@ def _return_map(x, seg_chain, fnode, fmu, mode, Lc, A, E, spre, nocomp, tol, max
         for _ in range(60):
             ok_step = True
             for c in range(C):
-                dv = 0.0
-                if c < m:
-                    dv += td[c]
-                if c > 0:
-                    dv -= td[c - 1]
+                dv = _dchain(td, c, m)
                 if dv != 0.0:
                     ut, _p, _q = _fric_u_phi(lc[c], Lc[c] + alpha * dv, A, E, spre, gch[c])
                     if abs(ut - u[c]) > 3.0:
