@@ -199,8 +199,19 @@ def study(path, params=("dt", "h"), levels=3, out="out/convergence", sets=(), co
     sets = FORCED + list(sets)
     results = {}
     rows = []
+    shared = None
     for param in params:
-        rungs = ladder(param, path, sets, levels, os.path.join(out, f"{param}_clusters"), comm)
+        psets = sets
+        if param in ("dt", "spheres"):
+            # the same structure at every level: relax its dead load once for these ladders
+            if shared is None:
+                base = _scene(path, sets)
+                shared = []
+                if base["structure"] is not None and base["structure"]["relax"] and base["mesh"] is not None:
+                    from .sweep import _shared_dead_load
+                    shared = _shared_dead_load(path, sets, out, comm)
+            psets = sets + shared
+        rungs = ladder(param, path, psets, levels, os.path.join(out, f"{param}_clusters"), comm)
         runs = []
         for k, (label, h, scene) in enumerate(rungs):
             d = os.path.join(out, f"{param}_{k}")

@@ -60,3 +60,18 @@ def test_h_ladder_converges_monotonically(results):
         errs = [l["errors"][q] for l in lv]
         assert _monotone(errs), (q, errs)
         assert r["h"]["orders"][q][0] > 0.5, (q, r["h"]["orders"][q])
+
+
+def test_barrier_dt_ladder_relaxes_the_dead_load_once(tmp_path):
+    """A relaxing scene (T092 on a 2 m barrier mesh, 0.2 s): the dt ladder shares one dead
+    load (relaxed once, in out/dead_load) and its errors fall down the ladder."""
+    scene = os.path.join(ROOT, "demos", "t092.toml")
+    lines = []
+    r = study(scene, ("dt",), levels=3, out=str(tmp_path),
+              sets=["barrier.mesh_size=2.0", "time.end=0.2"], log=lines.append)
+    assert os.path.exists(tmp_path / "dead_load" / "deadload.npz")
+    for k in range(3):
+        s = __import__("json").load(open(tmp_path / f"dt_{k}" / "summary.json"))
+        assert s["dead_load"]["initial_state"].endswith(os.path.join("dead_load", "deadload.npz"))
+    lv = r["dt"]["levels"]
+    assert lv[0]["errors"]["position"] > lv[1]["errors"]["position"] > 0
