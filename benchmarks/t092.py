@@ -2,6 +2,7 @@
 relaxation timed apart.
 
 Run: .venv/bin/python benchmarks/t092.py [--set KEY=VALUE ...]
+ or: mpirun -n 2 .venv/bin/python benchmarks/t092.py ... (the structure partitioned; rank 0 prints)
 Prints the run's figures and, last, one JSON line with wall_s, simulated_s, steps, triangles,
 spheres, dt, peak_rss_mb, final_position, relax_wall_s, energy_balance_error, machine, ranks.
 """
@@ -13,6 +14,8 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
+from mpi4py import MPI  # noqa: E402
+
 from benchmarks._machine import machine  # noqa: E402
 from coupling.scene import load_scene  # noqa: E402
 from coupling.simulation import Simulation  # noqa: E402
@@ -35,15 +38,18 @@ def main():
     relax_s = time.perf_counter() - t1
     sc["structure"]["relax"] = False            # already relaxed: run() must not redo it
     summary = sim.run(progress=False)
-    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    comm = MPI.COMM_WORLD
+    rss = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
     res = {"wall_s": round(summary["wall_time_s"], 3), "simulated_s": round(summary["simulated_s"], 4),
            "steps": summary["steps"], "triangles": len(sim.interface.triangles),
            "spheres": int(sim.dem.rocks[0][0].n_spheres), "dt": summary["dt"], "peak_rss_mb": round(rss, 1),
            "final_position": [round(v, 4) for v in summary["final_positions"]["T092"]],
            "relax_wall_s": round(relax_s, 2), "relax_steps": (info or {}).get("relax_steps"),
            "setup_s": round(setup_s, 2), "energy_balance_error": round(summary["max_energy_balance_error"], 5),
-           "overrides": a.set, "machine": machine(), "ranks": 1}
+           "overrides": a.set, "machine": machine(), "ranks": comm.size}
     sim.destroy()
+    if comm.rank != 0:
+        return
     print(f"T092: {res['wall_s']} s wall for {res['simulated_s']} s simulated ({res['steps']} steps of {res['dt']:.3g} s), "
           f"relaxation {res['relax_wall_s']} s, final position {res['final_position']}")
     print(json.dumps(res))
