@@ -131,6 +131,7 @@ class Structure:
         self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
         self._vn = np.zeros_like(st.u)
         self._red = np.zeros(7)        # per-step work sums and the largest node step
+        self._red_mpi = np.zeros(6 + st.comm.size)
         self.max_node_step = np.inf    # largest node displacement of the last step [m]
         self._after_step_hooks = [c.after_step for c in self.components if hasattr(c, "after_step")]
         self.finalized = True
@@ -187,8 +188,14 @@ class Structure:
                   st.u, st.v, self._v_prev_half, self._vn, dt, al, self._started, red)
         self._started = True
         if st.comm.size > 1:
-            inc = st.comm.allreduce(red[:6] if al > 0 else red[:4])
-            step2 = st.comm.allreduce(red[6], op=MPI.MAX)
+            # one allreduce: the six sums, and each rank's largest step in its own slot
+            buf = self._red_mpi
+            buf[:6] = red[:6]
+            buf[6:] = 0.0
+            buf[6 + st.comm.rank] = red[6]
+            tot = st.comm.allreduce(buf)
+            inc = tot[:6] if al > 0 else tot[:4]
+            step2 = float(tot[6:].max())
         else:
             inc = red[:6] if al > 0 else red[:4]
             step2 = red[6]
