@@ -173,3 +173,35 @@ def test_fold_contact_is_continuous_from_flat_to_sharp():
     assert res[45.0][1] == 0 and res[45.0][2] == 2
     f1 = peak(*single_triangle(), 0.1 + 1e-6, 3.0 * math.cos(math.radians(45)))[0]
     assert res[45.0][0] == pytest.approx(math.sqrt(2.0) * f1, rel=1e-4)
+
+
+def test_funnel_contact_restitution_and_dissipation():
+    """A sphere dropped into a shallow funnel (a mesh vertex pulled 5 mm down, the case whose
+    per-term dashpots once fed a light net node): its contact has saddle terms, so it gets
+    one dashpot for the whole surface. It must rebound with the prescribed restitution like
+    a flat impact (measured 0.59991 vs 0.59999), and the normal-dashpot dissipation must never
+    decrease."""
+    smooth = ContactMaterial(1e7, 0.25, friction=0.0, restitution=0.6)
+    sphere = Cluster.sphere(0.1, density=2500.0)
+
+    def drop_on(nodes, tris, y0):
+        s = DemSystem(gravity=(0, 0, 0))
+        s.add_rock(sphere, smooth, position=(0.0, y0, 0.0), velocity=(0, -3.0, 0))
+        s.add_triangle_wall(nodes, tris, NET)
+        ts = s.triangle_sets[0]
+        last, saddles = 0.0, 0
+        for _ in range(2500):
+            s.step(2e-5)
+            assert ts.dissipated_normal >= last - 1e-12
+            last = ts.dissipated_normal
+            saddles = max(saddles, ts.n_saddles)
+        return s.vel[0, 1] / 3.0, saddles, last
+
+    e_flat, _, _ = drop_on(*single_triangle(), 0.1 + 1e-6)
+    nodes, tris = grid_mesh(n=4, h=0.125)
+    centre = int(np.argmin(np.linalg.norm(nodes, axis=1)))
+    nodes[centre, 1] = -0.005
+    e_funnel, saddles, diss = drop_on(nodes, tris, 0.1 + 1e-6)
+    assert saddles > 0 and diss > 0.0
+    assert e_flat == pytest.approx(0.6, rel=0.01)
+    assert e_funnel == pytest.approx(e_flat, rel=0.02), (e_funnel, e_flat)
