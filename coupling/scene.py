@@ -119,6 +119,7 @@ TABLES = {
         "relax": Key("bool", False, "-", "find the dead-load equilibrium (dynamic relaxation) before the run", None),
         "relax_tolerance": Key("float", 1e-6, "-", "relaxation stops when max residual <= this x max applied nodal force", positive),
         "relax_max_steps": Key("int", 200000, "-", "relaxation gives up after this many steps (an error)", positive),
+        "relax_mass_scaling": Key("bool", False, "-", "relax with fictitious masses on the nodes of members stiffer than the membranes (ropes, the sliding cable), so the relaxation step is the membranes'; T092: 30 150 steps instead of 93 500. With friction or several equilibria the relaxation path picks the state (T092: the net's lower part bows the other way, +-9 cm)", None),
         "initial_state": Key("str", None, "-", "start from a saved structural state (deadload.npz of an earlier run with relax = true) instead of the mesh's reference state"),
     },
     "barrier": {

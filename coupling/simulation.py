@@ -244,9 +244,16 @@ class Simulation:
             info = {"initial_state": path}
         elif st["relax"]:
             from structure_fenicsx.dynamic_relaxation import relax, residual_max
-            dt_r = sc["time"]["safety"] * self.limits["structure"]
+            safety = sc["time"]["safety"]
+            dt_r = safety * self.limits["structure"]
+            scale_to = None
+            if st["relax_mass_scaling"]:
+                mem = [self.limits[f"structure:{c.name}"] for c in s.components
+                       if getattr(c, "cell_name", None) == "triangle"]
+                scale_to = safety * min(mem) if mem else None
             t0 = time.perf_counter()
-            ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"])
+            ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"],
+                                   mass_scale_to=scale_to, safety=safety)
             if not ok:
                 raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
                                  f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")

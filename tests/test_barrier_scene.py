@@ -45,3 +45,25 @@ def test_dead_load_equilibrium_of_a_coarse_barrier(tmp_path):
     assert np.all(np.abs(N[:-1] - N[1:]) <= limit + 1e-6 * N.max())
     assert os.path.exists(tmp_path / "deadload.npz")
     sim.destroy()
+
+
+def test_mass_scaled_relaxation_reaches_the_same_kind_of_equilibrium(tmp_path):
+    """structure.relax_mass_scaling: fewer steps, the true masses restored afterwards, and an
+    equilibrium to the same tolerance with the supports carrying the weight."""
+    sets = ["barrier.mesh_size=1.0", "barrier.net_hanging_length=10.0", "time.end=0.01"]
+    runs = {}
+    for flag in ("false", "true"):
+        sc = load_scene(os.path.join(ROOT, "demos", "t092.toml"), sets + [f"structure.relax_mass_scaling={flag}"])
+        sim = Simulation(sc, out=str(tmp_path / flag))
+        m0 = sim.structure.state.m.copy()
+        info = sim.prepare_structure()
+        s = sim.structure
+        from structure_fenicsx.dynamic_relaxation import residual_max
+        f_max = np.abs(np.where(s.free, s.f_grav + s.f_load, 0.0)).max()
+        assert residual_max(s) <= sc["structure"]["relax_tolerance"] * f_max
+        assert np.array_equal(s.state.m, m0)                      # true masses back
+        W = s.total_mass() * 9.81
+        assert abs(info["reaction_N"][1] - W) <= 1e-3 * W
+        runs[flag] = info["relax_steps"]
+        sim.destroy()
+    assert runs["true"] < 0.6 * runs["false"], runs
