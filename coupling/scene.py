@@ -119,7 +119,7 @@ TABLES = {
         "relax": Key("bool", False, "-", "find the dead-load equilibrium (dynamic relaxation) before the run", None),
         "relax_tolerance": Key("float", 1e-6, "-", "relaxation stops when max residual <= this x max applied nodal force", positive),
         "relax_max_steps": Key("int", 200000, "-", "relaxation gives up after this many steps (an error)", positive),
-        "relax_mass_scaling": Key("bool", False, "-", "relax with fictitious masses on the nodes of members stiffer than the membranes (ropes, the sliding cable), so the relaxation step is the membranes'; T092: 30 150 steps instead of 93 500. With friction or several equilibria the relaxation path picks the state (T092: the net's lower part bows the other way, +-9 cm)", None),
+        "relax_mass_scaling": Key("bool", True, "-", "relax with fictitious masses on the nodes of members stiffer than the membranes (ropes, the sliding cable), so the relaxation step is the membranes' (T092: 30 150 steps instead of 93 500; the equilibrium does not depend on the masses, but with friction or several equilibria the relaxation path picks the state: T092 has two, its net's lower part bowed +-9 cm in z, and this one lies 0.9 J lower)", None),
         "initial_state": Key("str", None, "-", "start from a saved structural state (deadload.npz of an earlier run with relax = true) instead of the mesh's reference state"),
     },
     "barrier": {
