@@ -587,7 +587,6 @@ class Simulation:
         # after a near-only gather the DEM's nodes moved by at most the structure's largest
         # node step (far nodes keep their values): a bound that spares the DEM a node pass
         hint = None if itf.last_pull_full else self.structure.max_node_step * (1.0 + 1e-9) + 1e-12
-        f_avg[:] = 0.0
         h = dt / nsub
         for k in range(1, nsub + 1):
             a = k / nsub
@@ -595,7 +594,10 @@ class Simulation:
             dem.set_triangle_nodes(np.ascontiguousarray(xk), np.ascontiguousarray(v_new), self.net_set,
                                    None if hint is None else hint / nsub)
             dem.step(h)
-            f_avg += dem.triangle_node_forces(self.net_set)
+            if k == 1:
+                np.copyto(f_avg, dem.triangle_node_forces(self.net_set))
+            else:
+                f_avg += dem.triangle_node_forces(self.net_set)
         if nsub > 1:
             f_avg /= nsub
         itf.push(f_avg)

@@ -29,40 +29,54 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     red[6] = the largest squared node displacement of this step, |dt v_node|^2 [m^2] (dofs are
     node-major, three per node: the coupling uses it as a bound for the DEM's pair list).
     """
-    for k in range(7):
-        red[k] = 0.0
-    s2 = 0.0
+    r0 = 0.0
+    r1 = 0.0
+    r2 = 0.0
+    r3 = 0.0
+    r4 = 0.0
+    r5 = 0.0
+    r6 = 0.0
     c1 = 1.0 - 0.5 * alpha * dt
-    c2 = 1.0 + 0.5 * alpha * dt
-    for i in range(u.shape[0]):
-        a = (((f_grav[i] + f_load[i]) + f_ext[i]) - f_int[i]) * inv_m[i]
-        vi = v[i]
-        if not started:
-            vm = vi
-            vp = 0.0
-            vi = vi + 0.5 * dt * (a - alpha * vi)
-        else:
-            vp = vi
-            vi = (vi * c1 + a * dt) / c2
-            vm = 0.5 * (vp + vi)
-        if not free[i]:
-            vi = 0.0
-            vm = 0.0
-        v[i] = vi
-        v_prev[i] = vp
-        v_mid[i] = vm
-        hd = 0.5 * dt * (vp + vi)
-        red[0] += f_load[i] * hd
-        red[1] += f_ext[i] * hd
-        red[2] += f_load[i] * vi
-        red[3] += f_ext[i] * vi
-        if alpha > 0.0:
-            fd = m[i] * alpha * vm
-            red[4] += fd * hd
-            red[5] += fd * vi
-        u[i] += dt * vi
-        s2 += (dt * vi) * (dt * vi)
-        if i % 3 == 2:
-            if s2 > red[6]:
-                red[6] = s2
-            s2 = 0.0
+    ic2 = 1.0 / (1.0 + 0.5 * alpha * dt)
+    damped = alpha > 0.0
+    for node in range(u.shape[0] // 3):
+        s2 = 0.0
+        for k in range(3):
+            i = 3 * node + k
+            a = (((f_grav[i] + f_load[i]) + f_ext[i]) - f_int[i]) * inv_m[i]
+            vi = v[i]
+            if not started:
+                vm = vi
+                vp = 0.0
+                vi = vi + 0.5 * dt * (a - alpha * vi)
+            else:
+                vp = vi
+                vi = (vi * c1 + a * dt) * ic2
+                vm = 0.5 * (vp + vi)
+            if not free[i]:
+                vi = 0.0
+                vm = 0.0
+            v[i] = vi
+            v_prev[i] = vp
+            v_mid[i] = vm
+            hd = 0.5 * dt * (vp + vi)
+            r0 += f_load[i] * hd
+            r1 += f_ext[i] * hd
+            r2 += f_load[i] * vi
+            r3 += f_ext[i] * vi
+            if damped:
+                fd = m[i] * alpha * vm
+                r4 += fd * hd
+                r5 += fd * vi
+            du = dt * vi
+            u[i] += du
+            s2 += du * du
+        if s2 > r6:
+            r6 = s2
+    red[0] = r0
+    red[1] = r1
+    red[2] = r2
+    red[3] = r3
+    red[4] = r4
+    red[5] = r5
+    red[6] = r6
