@@ -139,29 +139,38 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
                                     py > thi[1] + lim or pz < tlo[2] - lim or pz > thi[2] + lim:
                                 continue
                             if point_triangle_distance2(px, py, pz, X, n0, n1, n2) < lim * lim:
-                                if m == cap:
-                                    cap *= 2
-                                    ps2 = np.empty(cap, dtype=np.int64)
-                                    pt2 = np.empty(cap, dtype=np.int64)
-                                    ps2[:m] = ps[:m]
-                                    pt2[:m] = pt[:m]
-                                    ps = ps2
-                                    pt = pt2
-                                ps[m] = s
-                                pt[m] = t
-                                m += 1
-    # counting sort by sphere (stable: triangles stay in increasing order)
-    off = np.zeros(ns + 1, dtype=np.int64)
+                                ps, pt, m = _push_pair(ps, pt, m, s, t)
+    return _csr_by_first(ps, pt, m, ns)
+
+
+@numba.njit(cache=True)
+def _push_pair(a, b, m, i, j):
+    """Append the pair (i, j) to the buffers a, b holding m pairs (doubled when full)."""
+    if m == a.shape[0]:
+        a2 = np.empty(2 * m, dtype=np.int64)
+        b2 = np.empty(2 * m, dtype=np.int64)
+        a2[:m] = a[:m]
+        b2[:m] = b[:m]
+        a, b = a2, b2
+    a[m] = i
+    b[m] = j
+    return a, b, m + 1
+
+
+@numba.njit(cache=True)
+def _csr_by_first(a, b, m, n):
+    """The m pairs (a, b) as offsets (n+1,) and partners: the b of a = i are
+    out[off[i]:off[i+1]], in increasing order (deterministic for the history lookups)."""
+    off = np.zeros(n + 1, dtype=np.int64)
     for p in range(m):
-        off[ps[p] + 1] += 1
-    for s in range(ns):
-        off[s + 1] += off[s]
+        off[a[p] + 1] += 1
+    for i in range(n):
+        off[i + 1] += off[i]
     fill = off[:-1].copy()
     out = np.empty(m, dtype=np.int64)
     for p in range(m):
-        s = ps[p]
-        out[fill[s]] = pt[p]
-        fill[s] += 1
+        out[fill[a[p]]] = b[p]
+        fill[a[p]] += 1
     _sort_slices(off, out)
     return off, out
 
@@ -254,26 +263,5 @@ def find_sphere_pairs(sph_x, sph_r, sph_rock):
                         d2 = (sph_x[s, 0] - sph_x[t, 0]) ** 2 + \
                             (sph_x[s, 1] - sph_x[t, 1]) ** 2 + (sph_x[s, 2] - sph_x[t, 2]) ** 2
                         if d2 < rr * rr:
-                            if m == cap:
-                                cap *= 2
-                                a2 = np.empty(cap, dtype=np.int64)
-                                b2 = np.empty(cap, dtype=np.int64)
-                                a2[:m] = pi[:m]
-                                b2[:m] = pj[:m]
-                                pi = a2
-                                pj = b2
-                            pi[m] = s
-                            pj[m] = t
-                            m += 1
-    off = np.zeros(ns + 1, dtype=np.int64)
-    for p in range(m):
-        off[pi[p] + 1] += 1
-    for s in range(ns):
-        off[s + 1] += off[s]
-    out = np.empty(m, dtype=np.int64)
-    fill = off[:-1].copy()
-    for p in range(m):
-        out[fill[pi[p]]] = pj[p]
-        fill[pi[p]] += 1
-    _sort_slices(off, out)     # deterministic order for the history lookups
-    return off, out
+                            pi, pj, m = _push_pair(pi, pj, m, s, t)
+    return _csr_by_first(pi, pj, m, ns)

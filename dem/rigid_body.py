@@ -96,3 +96,23 @@ def kinetic_energies(vel, angmom, omega, mass):
         er[i] = 0.5 * (omega[i, 0] * angmom[i, 0] + omega[i, 1] * angmom[i, 1]
                        + omega[i, 2] * angmom[i, 2])
     return et, er
+
+
+@numba.njit(cache=True)
+def point_velocity(vel, omega, i, rx, ry, rz):
+    """Velocity [m/s] of rock i's material point at r = (rx, ry, rz) from its centre [m]:
+    v + omega x r."""
+    return (vel[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry,
+            vel[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz,
+            vel[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx)
+
+
+@numba.njit(cache=True)
+def add_force_at(force, torque, i, rx, ry, rz, Fx, Fy, Fz):
+    """Add the force F [N] acting at r [m] from rock i's centre to its force and torque."""
+    force[i, 0] += Fx
+    force[i, 1] += Fy
+    force[i, 2] += Fz
+    torque[i, 0] += ry * Fz - rz * Fy
+    torque[i, 1] += rz * Fx - rx * Fz
+    torque[i, 2] += rx * Fy - ry * Fx

@@ -12,6 +12,7 @@ import math
 import numba
 
 from .hertz_mindlin import hm_force
+from .rigid_body import add_force_at, point_velocity
 
 
 @numba.njit(cache=True)
@@ -50,12 +51,11 @@ def sphere_contacts(dt, off, partner, sph_x, sph_r, sph_rock, pos, vel, omega, m
             Pz = sph_x[i, 2] - a * nz
             ax = Px - pos[I, 0]; ay = Py - pos[I, 1]; az = Pz - pos[I, 2]
             bx = Px - pos[J, 0]; by = Py - pos[J, 1]; bz = Pz - pos[J, 2]
-            vx = vel[I, 0] + omega[I, 1] * az - omega[I, 2] * ay \
-                - (vel[J, 0] + omega[J, 1] * bz - omega[J, 2] * by)
-            vy = vel[I, 1] + omega[I, 2] * ax - omega[I, 0] * az \
-                - (vel[J, 1] + omega[J, 2] * bx - omega[J, 0] * bz)
-            vz = vel[I, 2] + omega[I, 0] * ay - omega[I, 1] * ax \
-                - (vel[J, 2] + omega[J, 0] * by - omega[J, 1] * bx)
+            uIx, uIy, uIz = point_velocity(vel, omega, I, ax, ay, az)
+            uJx, uJy, uJz = point_velocity(vel, omega, J, bx, by, bz)
+            vx = uIx - uJx
+            vy = uIy - uJy
+            vz = uIz - uJz
             vn = vx * nx + vy * ny + vz * nz
             found = False
             for o in range(h_off[i], h_off[i + 1]):
@@ -84,18 +84,8 @@ def sphere_contacts(dt, off, partner, sph_x, sph_r, sph_rock, pos, vel, omega, m
             Fx = fn * nx + f0
             Fy = fn * ny + f1
             Fz = fn * nz + f2
-            force[I, 0] += Fx
-            force[I, 1] += Fy
-            force[I, 2] += Fz
-            force[J, 0] -= Fx
-            force[J, 1] -= Fy
-            force[J, 2] -= Fz
-            torque[I, 0] += ay * Fz - az * Fy
-            torque[I, 1] += az * Fx - ax * Fz
-            torque[I, 2] += ax * Fy - ay * Fx
-            torque[J, 0] -= by * Fz - bz * Fy
-            torque[J, 1] -= bz * Fx - bx * Fz
-            torque[J, 2] -= bx * Fy - by * Fx
+            add_force_at(force, torque, I, ax, ay, az, Fx, Fy, Fz)
+            add_force_at(force, torque, J, bx, by, bz, -Fx, -Fy, -Fz)
             nh_j[nc] = j
             nc += 1
         nh_off[i + 1] = nc

@@ -76,6 +76,7 @@ import numba
 import numpy as np
 
 from .hertz_mindlin import hm_tangential
+from .rigid_body import add_force_at, point_velocity
 from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
 MAXC = 2048  # distinct touching features per sphere kept (a larger count sets the overflow flag)
@@ -129,6 +130,24 @@ def cell_coefficients(tris, n_nodes):
     for k in range(3):
         coef[:, 3 + k] = np.where(vlast[tris[:, k]] == np.arange(nt), cv[tris[:, k]], 0)
     return coef
+
+
+@numba.njit(cache=True)
+def _at_feature(cnd, cw, x, A):
+    """sum_k w_k A[node_k] over the nodes of feature x (its closest point for A = positions,
+    the surface velocity there for A = velocities)."""
+    ax = 0.0
+    ay = 0.0
+    az = 0.0
+    for k in range(3):
+        node = cnd[x, k]
+        if node < 0:
+            continue
+        w = cw[x, k]
+        ax += w * A[node, 0]
+        ay += w * A[node, 1]
+        az += w * A[node, 2]
+    return ax, ay, az
 
 
 @numba.njit(cache=True)
@@ -334,17 +353,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
         for x in range(m):
             if cc[x] == 0:
                 continue
-            Px = 0.0
-            Py = 0.0
-            Pz = 0.0
-            for k in range(3):
-                node = cnd[x, k]
-                if node < 0:
-                    continue
-                w = cw[x, k]
-                Px += w * X[node, 0]
-                Py += w * X[node, 1]
-                Pz += w * X[node, 2]
+            Px, Py, Pz = _at_feature(cnd, cw, x, X)
             dx = px - Px
             dy = py - Py
             dz = pz - Pz
@@ -443,17 +452,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             c = cc[x]
             if c < 0:
                 nsad += 1
-            Vx = 0.0
-            Vy = 0.0
-            Vz = 0.0
-            for k in range(3):
-                node = cnd[x, k]
-                if node < 0:
-                    continue
-                w = cw[x, k]
-                Vx += w * V[node, 0]
-                Vy += w * V[node, 1]
-                Vz += w * V[node, 2]
+            Vx, Vy, Vz = _at_feature(cnd, cw, x, V)
             fscr[y, 17] = Vx
             fscr[y, 18] = Vy
             fscr[y, 19] = Vz
@@ -494,9 +493,10 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             rx = Px - pos[ir, 0]
             ry = Py - pos[ir, 1]
             rz = Pz - pos[ir, 2]
-            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - Ux * inv
-            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - Uy * inv
-            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - Uz * inv
+            vx, vy, vz = point_velocity(vel, omega, ir, rx, ry, rz)
+            vx -= Ux * inv
+            vy -= Uy * inv
+            vz -= Uz * inv
             rate = -(vx * nbx + vy * nby + vz * nbz)
             # the Hertz overlap and stiffness that carry the resultant force
             db = (Fel / ((4.0 / 3.0) * Es * math.sqrt(r))) ** (2.0 / 3.0)
@@ -521,9 +521,10 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             rx = gP[y, 0] - pos[ir, 0]
             ry = gP[y, 1] - pos[ir, 1]
             rz = gP[y, 2] - pos[ir, 2]
-            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry - fscr[y, 17]
-            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz - fscr[y, 18]
-            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx - fscr[y, 19]
+            vx, vy, vz = point_velocity(vel, omega, ir, rx, ry, rz)
+            vx -= fscr[y, 17]
+            vy -= fscr[y, 18]
+            vz -= fscr[y, 19]
             vn = vx * nx + vy * ny + vz * nz
             o = hist[y]
             if o >= 0:
@@ -573,12 +574,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             nh_n[nc, 1] = ny
             nh_n[nc, 2] = nz
             nc += 1
-            force[ir, 0] += Fx
-            force[ir, 1] += Fy
-            force[ir, 2] += Fz
-            torque[ir, 0] += ry * Fz - rz * Fy
-            torque[ir, 1] += rz * Fx - rx * Fz
-            torque[ir, 2] += rx * Fy - ry * Fx
+            add_force_at(force, torque, ir, rx, ry, rz, Fx, Fy, Fz)
             for k in range(3):
                 node = cnd[x, k]
                 w = cw[x, k]

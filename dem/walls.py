@@ -12,6 +12,7 @@ import numba
 import numpy as np
 
 from .hertz_mindlin import ContactMaterial, hm_force
+from .rigid_body import add_force_at, point_velocity
 
 
 @dataclass
@@ -71,9 +72,7 @@ def plane_contacts(dt, p0, pn, sph_x, sph_r, sph_rock, pos, vel, omega, mass, pa
             rx = Px - pos[ir, 0]
             ry = Py - pos[ir, 1]
             rz = Pz - pos[ir, 2]
-            vx = vel[ir, 0] + omega[ir, 1] * rz - omega[ir, 2] * ry
-            vy = vel[ir, 1] + omega[ir, 2] * rx - omega[ir, 0] * rz
-            vz = vel[ir, 2] + omega[ir, 0] * ry - omega[ir, 1] * rx
+            vx, vy, vz = point_velocity(vel, omega, ir, rx, ry, rz)
             vn = vx * nx + vy * ny + vz * nz
             if not active[s, p]:
                 active[s, p] = True
@@ -86,14 +85,6 @@ def plane_contacts(dt, p0, pn, sph_x, sph_r, sph_rock, pos, vel, omega, mass, pa
             acc[0] += d_n
             acc[1] += d_t
             e_el += el
-            Fx = fn * nx + f0
-            Fy = fn * ny + f1
-            Fz = fn * nz + f2
-            force[ir, 0] += Fx
-            force[ir, 1] += Fy
-            force[ir, 2] += Fz
-            torque[ir, 0] += ry * Fz - rz * Fy
-            torque[ir, 1] += rz * Fx - rx * Fz
-            torque[ir, 2] += rx * Fy - ry * Fx
+            add_force_at(force, torque, ir, rx, ry, rz, fn * nx + f0, fn * ny + f1, fn * nz + f2)
     acc[2] = e_el
     return max_rate
