@@ -247,8 +247,7 @@ class Structure:
             U = d["u"]
             if U.shape != (self.state.N, 3):
                 raise ValueError(f"{path}: state has {U.shape[0]} nodes, the structure has {self.state.N}")
-            lo, hi = self.state.node_range
-            self.state.u[:] = U[lo:hi].ravel()
+            self.set_displacement(U)
             for c in self.components:
                 if hasattr(c, "set_state"):
                     pre = f"{c.name}::"
@@ -351,6 +350,15 @@ class Structure:
     def displacement(self):
         """(N, 3) global displacement on every rank (collective)."""
         return gather_global_displacement(self.state)
+
+    def set_displacement(self, U):
+        """Set the displacement from a global (N, 3) array [m] given on every rank (each
+        rank takes its owned nodes)."""
+        U = np.asarray(U, dtype=float)
+        if U.shape != (self.state.N, 3):
+            raise ValueError(f"displacement has shape {U.shape}, the structure has ({self.state.N}, 3)")
+        lo, hi = self.state.node_range
+        self.state.u[:] = U[lo:hi].ravel()
 
     def destroy(self):
         for c in self.components:

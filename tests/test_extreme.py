@@ -25,14 +25,7 @@ A = 1.16e-4
 no_compression = true
 """ for e in ("u0", "u1", "v0", "v1"))
 
-ROPE_NET = f"""# a 4 m net hung from four edge ropes, pinned at the corners, hit by a sphere
-[scene]
-name = "rope_net"
-[time]
-end = 0.3
-[output]
-interval = 0.005
-[mesh]
+NET_8X8 = """[mesh]
 generator = "rectangle"
 size = [4.0, 4.0]
 divisions = [8, 8]
@@ -41,7 +34,16 @@ origin = [-2.0, 0.0, -2.0]
 name = "net"
 group = "net"
 prestress = [2.0e4, 2.0e4, 0.0]
-{ROPES}
+"""    # the coarse 4 m demo net (0.5 m elements)
+
+ROPE_NET = f"""# a 4 m net hung from four edge ropes, pinned at the corners, hit by a sphere
+[scene]
+name = "rope_net"
+[time]
+end = 0.3
+[output]
+interval = 0.005
+{NET_8X8}{ROPES}
 [[support]]
 group = "corners"
 [dem]
@@ -56,21 +58,12 @@ position = [0.1, 0.6, 0.05]
 velocity = [0.0, -3.0, 0.0]
 """
 
-NET_ONLY = """# the sphere-on-net net without the sphere, sagging under gravity
+NET_ONLY = f"""# the sphere-on-net net without the sphere, sagging under gravity
 [scene]
 name = "net_only"
 [time]
 end = 0.2
-[mesh]
-generator = "rectangle"
-size = [4.0, 4.0]
-divisions = [8, 8]
-origin = [-2.0, 0.0, -2.0]
-[[membrane]]
-name = "net"
-group = "net"
-prestress = [2.0e4, 2.0e4, 0.0]
-[[support]]
+{NET_8X8}[[support]]
 group = "boundary"
 """
 

@@ -22,11 +22,6 @@ def build(X, cells, **kw):
     return s, m
 
 
-def set_u(s, U):
-    lo, hi = s.state.node_range
-    s.state.u[:] = U[lo:hi].ravel()
-
-
 def direct_force(m):
     """The committed direct implementation: S = S_pre + C {E}, force t S . dE (no energy)."""
     mesh, u = m.V.mesh, m.u
@@ -46,7 +41,7 @@ def test_munsch_reinhardt_energy_path_equals_direct(direction):
     s, m = build(X, cells, **MR, direction=direction, prestress=(2e4, 1e4, 5e3))
     assert m.law.name == "munsch_reinhardt" and m.law.has_energy
     rng = np.random.default_rng(11)
-    set_u(s, 0.2 * rng.standard_normal(X.shape))        # large: strains of order 0.3
+    s.set_displacement(0.2 * rng.standard_normal(X.shape))        # large: strains of order 0.3
     m.pull_displacement()
     m._b[:] = 0.0
     fem.assemble_vector(m._b, m._force_form)
@@ -91,7 +86,7 @@ def test_builtin_law_analytic_stress(law, params, analytic, F2):
     X, cells, _ = rectangle(2, 2)
     s, m = build(X, cells, law=law, law_params=params, direction=(np.cos(theta), np.sin(theta), 0))
     F, E, R = homogeneous(F2, theta)
-    set_u(s, X @ (F - np.eye(3)).T)
+    s.set_displacement(X @ (F - np.eye(3)).T)
     m.pull_displacement()
     S = stress_in_frame(m, R)
     ref = analytic(E, m.law_params)
@@ -109,14 +104,14 @@ def test_neo_hookean_small_strain_tangent_and_energy_gradient():
     s, m = build(X, cells, law="neo_hookean", law_params={"mu": 1e6}, prestress=(1e4, 0, 2e3))
     rng = np.random.default_rng(2)
     U = 0.05 * rng.standard_normal(X.shape)
-    set_u(s, U)
+    s.set_displacement(U)
     f = s.internal_force().copy()
     h = 1e-7
     for k in rng.choice(3 * len(X), 5, replace=False):
         W = []
         for sg in (1, -1):
             V = U.copy().ravel(); V[k] += sg * h
-            set_u(s, V.reshape(-1, 3)); m.pull_displacement(); W.append(m.strain_energy())
+            s.set_displacement(V.reshape(-1, 3)); m.pull_displacement(); W.append(m.strain_energy())
         assert (W[0] - W[1]) / (2 * h) == pytest.approx(f[k], rel=1e-5, abs=1e-6 * np.abs(f).max())
     s.destroy()
 
@@ -179,7 +174,7 @@ def test_user_law_from_file(tmp_path):
     for law, params in (("test_mooney_rivlin", dict(c1=1e6, c2=0.0)), ("neo_hookean", dict(mu=1e6)),
                         ("test_linear_stress", dict(k=1e6))):
         s, m = build(X, cells, law=law, law_params=params)
-        set_u(s, X @ (F - np.eye(3)).T)
+        s.set_displacement(X @ (F - np.eye(3)).T)
         m.pull_displacement()
         out.append((stress_in_frame(m, R), m.strain_energy()))
         s.destroy()

@@ -23,11 +23,6 @@ def build(X, cells, **kw):
     return s, m
 
 
-def set_displacement(s, U):
-    lo, hi = s.state.node_range
-    s.state.u[:] = U[lo:hi].ravel()
-
-
 def analytic_stress(F, theta, C, prestress=np.zeros(3)):
     """Eq. 11 stress tensor for a homogeneous in-plane deformation F (3x3), material axis at theta."""
     E = 0.5 * (F.T @ F - np.eye(3))
@@ -49,7 +44,7 @@ def test_stretch_stress_equals_eq11(theta_deg, kind, shuffle):
     theta = np.radians(theta_deg)
     s, m = build(X, cells, direction=(np.cos(theta), np.sin(theta), 0.0))
     F = np.diag([1.05, 1.0, 1.0]) if kind == "uniaxial" else np.array([[1.04, 0.0, 0], [0.0, 0.97, 0], [0, 0, 1]])
-    set_displacement(s, X @ (F - np.eye(3)).T)
+    s.set_displacement(X @ (F - np.eye(3)).T)
     m.pull_displacement()
     S, _ = m.stress_tensor()
     ref = analytic_stress(F, theta, m.C)
@@ -75,7 +70,7 @@ def test_shear_and_rotated_stretch_in_3d():
     s, m = build(X, cells, direction=d)
     F2 = np.array([[1.03, 0.02, 0], [0.01, 0.98, 0], [0, 0, 1]])
     F = R @ F2 @ R.T
-    set_displacement(s, X @ (F - np.eye(3)).T)
+    s.set_displacement(X @ (F - np.eye(3)).T)
     m.pull_displacement()
     S, _ = m.stress_tensor()
     ref = R @ analytic_stress(F2, 0.4, m.C) @ R.T
@@ -94,7 +89,11 @@ def test_poisson_conventions():
     assert Cp[0, 1] == pytest.approx(0.3 * 0.23e8 / (1 - 0.3 * nyx), rel=1e-14)
     # reference code: the given nu is nu_12 with nu_21 = nu_12 Ey/Ex -> C12 = nu_12 Ey / (1 - nu_12 nu_21)
     assert Cr[0, 1] == pytest.approx(0.3 * 1.4e8 / (1 - 0.3 * 0.3 * 1.4 / 0.23), rel=1e-14)
-    assert 1.8 < Cr[0, 0] / Cp[0, 0] < 2.5   # the note's "about 2x apart"
+    # the diagonal terms of eq. 11, Ex / (1 - nu_xy nu_yx): the two conventions differ by
+    # (1 - 0.3 nyx) / (1 - 0.09 Ey/Ex) = 2.18 in C11 (the note's "about 2x apart")
+    assert Cp[0, 0] == pytest.approx(0.23e8 / (1 - 0.3 * nyx), rel=1e-14)
+    assert Cr[0, 0] == pytest.approx(0.23e8 / (1 - 0.3 * 0.3 * 1.4 / 0.23), rel=1e-14)
+    assert Cp[2, 2] == pytest.approx(0.81e8, rel=1e-14) and Cr[2, 2] == pytest.approx(0.81e8, rel=1e-14)
 
 
 @pytest.mark.parametrize("prestress", [(0.0, 0.0, 0.0), (2e4, 1e4, 3e3)])
@@ -104,7 +103,7 @@ def test_rigid_body_motion_gives_zero_or_rotated_force(prestress):
     f0 = s.internal_force().copy().reshape(-1, 3)
     R = rotation((0.3, -1.0, 0.8), 1.3)           # a large rotation (75 deg)
     c = np.array([0.4, -2.0, 7.0])
-    set_displacement(s, X @ R.T + c - X)
+    s.set_displacement(X @ R.T + c - X)
     f = s.internal_force().reshape(-1, 3)
     scale = NET["Ey"] * NET["thickness"] * 1.0    # force scale E t h
     if not any(prestress):
@@ -137,7 +136,7 @@ def test_force_is_gradient_of_strain_energy():
     s, m = build(X, cells, prestress=(1e4, 5e3, 1e3), direction=(0.6, 0.8, 0))
     rng = np.random.default_rng(0)
     U = 0.05 * rng.standard_normal(X.shape)
-    set_displacement(s, U)
+    s.set_displacement(U)
     f = s.internal_force().copy()
     h = 1e-7
     for k in rng.choice(3 * len(X), 6, replace=False):
@@ -145,7 +144,7 @@ def test_force_is_gradient_of_strain_energy():
         dn = U.copy().ravel(); dn[k] -= h
         W = []
         for V in (up, dn):
-            set_displacement(s, V.reshape(-1, 3)); m.pull_displacement(); W.append(m.strain_energy())
+            s.set_displacement(V.reshape(-1, 3)); m.pull_displacement(); W.append(m.strain_energy())
         assert (W[0] - W[1]) / (2 * h) == pytest.approx(f[k], rel=1e-5, abs=1e-6 * np.abs(f).max())
     s.destroy()
 

@@ -8,7 +8,7 @@ from mpi4py import MPI
 from dem.cluster import Cluster
 from dem.hertz_mindlin import ContactMaterial
 from dem.system import DemSystem
-from meshes.flat_net import rectangle
+from meshes.flat_net import rectangle, rectangle_groups
 from structure_fenicsx.membrane import Membrane
 from structure_fenicsx.structure import Structure
 
@@ -17,13 +17,8 @@ NET = ContactMaterial(1e7, 0.25)
 
 
 def _run(hint, steps=3000, dt=2e-5):
-    k = np.linspace(-1.0, 1.0, 21)
-    X, Z = np.meshgrid(k, k, indexing="ij")
-    nodes = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
-    m = len(k)
-    i, j = np.meshgrid(np.arange(m - 1), np.arange(m - 1), indexing="ij")
-    a = (i * m + j).ravel()
-    tris = np.concatenate([np.stack([a, a + m, a + m + 1], 1), np.stack([a, a + m + 1, a + 1], 1)])
+    nodes, groups = rectangle_groups((2.0, 2.0), (20, 20), origin=(-1.0, 0.0, -1.0))
+    tris = groups["net"][1]
     s = DemSystem(gravity=(0, -9.81, 0))
     cl = Cluster.from_spheres([[0, 0, 0], [0.15, 0.05, 0.0], [-0.1, 0.0, 0.12]],
                               [0.12, 0.1, 0.09], density=2500.0, resolution=40)

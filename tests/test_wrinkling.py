@@ -19,8 +19,7 @@ def build(X, cells, **kw):
 
 
 def state(s, m, U):
-    lo, hi = s.state.node_range
-    s.state.u[:] = U[lo:hi].ravel()
+    s.set_displacement(U)
     f = s.internal_force().copy()
     m.pull_displacement()
     S, _ = m.stress_tensor()
