@@ -32,6 +32,7 @@ T0 = time.perf_counter()
 from dem.cluster import Cluster                    # noqa: E402
 from dem.hertz_mindlin import ContactMaterial      # noqa: E402
 from dem.system import DemSystem                   # noqa: E402
+from meshes.flat_net import rectangle_groups       # noqa: E402
 
 DT = 5e-5
 N_SQ = 100          # 100 x 100 squares -> 20 000 triangles
@@ -39,15 +40,9 @@ SIZE = 10.0
 
 
 def surface():
-    k = np.linspace(-SIZE / 2, SIZE / 2, N_SQ + 1)
-    X, Z = np.meshgrid(k, k, indexing="ij")
-    nodes = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
-    m = N_SQ + 1
-    i, j = np.meshgrid(np.arange(N_SQ), np.arange(N_SQ), indexing="ij")
-    a = (i * m + j).ravel()
-    b, c, d = a + m, a + m + 1, a + 1
-    tris = np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
-    return nodes, tris
+    """The 10 m x 10 m surface in the x-z plane (the nets' triangulation, meshes.flat_net)."""
+    nodes, groups = rectangle_groups((SIZE, SIZE), (N_SQ, N_SQ), origin=(-SIZE / 2, 0.0, -SIZE / 2))
+    return nodes, groups["net"][1]
 
 
 def build(case):

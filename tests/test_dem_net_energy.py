@@ -16,6 +16,7 @@ import pytest
 from dem.cluster import Cluster
 from dem.hertz_mindlin import ContactMaterial
 from dem.system import DemSystem
+from meshes.flat_net import rectangle_groups
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 SCENE = os.path.join(ROOT, "demos", "sphere_on_net.toml")
@@ -24,14 +25,8 @@ E_ROCK = 0.5 * 100.0 * 4.0 ** 2          # 800 J: 100 kg at 4 m/s
 
 def grid(n=16, size=4.0):
     """The demo net's triangulation: (n x n) squares of a size x size square in the x-z plane."""
-    k = np.linspace(-size / 2, size / 2, n + 1)
-    X, Z = np.meshgrid(k, k, indexing="ij")
-    nodes = np.stack([X.ravel(), np.zeros(X.size), Z.ravel()], axis=1)
-    m = n + 1
-    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
-    a = (i * m + j).ravel()
-    b, c, d = a + m, a + m + 1, a + 1
-    return nodes, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+    nodes, groups = rectangle_groups((size, size), (n, n), origin=(-size / 2, 0.0, -size / 2))
+    return nodes, groups["net"][1]
 
 
 # ---------------------------------------------------------------- coupled (structure + DEM)
