@@ -18,8 +18,10 @@ class FemComponent:
     """Base class; subclasses set `cell_name`, `nodes_per_cell` and define the forms.
 
     Subclass hooks: `_check(X_cells)` validates geometry/parameters (X_cells: (nc, k, 3) reference
-    coordinates in input order), `_forms(u, v)` returns (force, energy, mass) UFL forms, and
-    `stable_dt()` returns the component's stable step [s].
+    coordinates in input order), `_forms(u, v)` returns (force, energy, mass) UFL forms (and
+    may set `_step_force_ufl`, a cheaper form of the same force for the time steps, with its
+    run-constant fields in `_static_fields`), and `stable_dt()` returns the component's
+    stable step [s].
     """
     cell_name = None
     nodes_per_cell = None
@@ -83,9 +85,13 @@ class FemComponent:
         self._b_vec = NodeScatter.wrap(self._b)
         import ufl
         force, energy, mass = self._forms(self.u, ufl.TestFunction(V))
-        self._force_form = fem.form(force)
+        # the per-step force: `_step_force_ufl` if the subclass gives a cheaper form of the
+        # same values (fields in `_static_fields` fixed for the run), else `force`
+        step_force = getattr(self, "_step_force_ufl", None)
+        self._force_form = fem.form(force if step_force is None else step_force)
         self._energy_form = fem.form(energy)
         self._mass_form = fem.form(mass)
+        self._force = compat.PackedVectorForm(self._force_form, self.u, getattr(self, "_static_fields", ()))
 
     def add_mass(self):
         """Add the lumped (row-sum) mass [kg] of this component into the global mass."""
@@ -102,7 +108,7 @@ class FemComponent:
         """f_int += this component's internal force [N] at the current displacement."""
         self.pull_displacement()
         self._b[:] = 0.0
-        fem.assemble_vector(self._b, self._force_form)
+        self._force.assemble(self._b)
         self.scatter.add(self._b_vec, self.state.vec("f_int"))
 
     def strain_energy(self):

@@ -14,13 +14,20 @@ default is Münsch-Reinhardt, eq. 11: psi = 1/2 {E}.C.{E}, so S = S_pre + C {E11
 internal virtual work t * S : dE over the reference area; optionally the tension-field
 modification of `wrinkling`. The strain is constant per element: one quadrature point is exact
 for P1.
+
+Per-step force (`reference_force_kinematics`): the same strain and its variation written with
+the reference gradient dU/dxi and per-cell frame data computed once (e1, e2 and their
+reference components g_a, J g_a = e_a, so grad(u) e_a = dU/dxi g_a). The compiled kernel then
+needs no pseudo-inverse of J, no normal and no normalisation per step: the net's assembly in
+T092 takes 0.18 instead of 0.29 ms, the values agree to round-off (tested). The energy, the
+stress output and the static tangent (`ufl.derivative`) keep the spatial form above.
 """
 import numpy as np
 import ufl
 from dolfinx import fem
 
 from .fem_component import FemComponent
-from . import material_laws, wrinkling
+from . import compat, material_laws, wrinkling
 
 
 def local_frame(mesh, direction):
@@ -53,6 +60,38 @@ def green_lagrange_voigt_tangent(u, e1, e2):
     return ufl.as_vector([ufl.dot(e1, a1) + 0.5 * ufl.dot(a1, a1),
                           ufl.dot(e2, a2) + 0.5 * ufl.dot(a2, a2),
                           ufl.dot(e1, a2) + ufl.dot(e2, a1) + ufl.dot(a1, a2)])
+
+
+def reference_force_kinematics(u, v, frame):
+    """(eps, deps): the Voigt strain {E11, E22, 2E12} of `green_lagrange_voigt_tangent` and its
+    variation in the test function v, from the reference gradients and the DG0 per-cell
+    frame data [e1 (3), e2 (3), g1 (2), g2 (2)] (`reference_frame_data`). With
+    a_a = dU/dxi g_a = grad(u) e_a and F_a = e_a + a_a: deps = {F1.dv1, F2.dv2, F1.dv2 + F2.dv1},
+    dv_a = dV/dxi g_a, which is ufl.derivative(eps, u, v) written out."""
+    e1 = ufl.as_vector([frame[i] for i in range(3)])
+    e2 = ufl.as_vector([frame[i] for i in range(3, 6)])
+    g1 = ufl.as_vector([frame[6], frame[7]])
+    g2 = ufl.as_vector([frame[8], frame[9]])
+    Gu, Gv = compat.reference_grad(u), compat.reference_grad(v)
+    a1, a2 = Gu * g1, Gu * g2
+    eps = ufl.as_vector([ufl.dot(e1, a1) + 0.5 * ufl.dot(a1, a1),
+                         ufl.dot(e2, a2) + 0.5 * ufl.dot(a2, a2),
+                         ufl.dot(e1, a2) + ufl.dot(e2, a1) + ufl.dot(a1, a2)])
+    F1, F2 = e1 + a1, e2 + a2
+    d1, d2 = Gv * g1, Gv * g2
+    deps = ufl.as_vector([ufl.dot(F1, d1), ufl.dot(F2, d2), ufl.dot(F1, d2) + ufl.dot(F2, d1)])
+    return eps, deps
+
+
+def reference_frame_data(X_cells, direction):
+    """(nc, 10) rows [e1, e2, g1, g2] for (nc, 3, 3) cell coordinates in dolfinx's node order:
+    the material frame of `element_frames` and g_a = (J^T J)^-1 J^T e_a, J = [x1-x0, x2-x0]
+    (the P1 reference map), so J g_a = e_a (e_a is tangent)."""
+    e1, e2, _, _ = element_frames(X_cells, direction)
+    J = np.stack([X_cells[:, 1] - X_cells[:, 0], X_cells[:, 2] - X_cells[:, 0]], axis=2)
+    JtJ = np.einsum("cia,cib->cab", J, J)
+    g = [np.linalg.solve(JtJ, np.einsum("cia,ci->ca", J, e)[..., None])[..., 0] for e in (e1, e2)]
+    return np.concatenate([e1, e2, g[0], g[1]], axis=1)
 
 
 def element_frames(X_cells, direction):
@@ -164,6 +203,15 @@ class Membrane(FemComponent):
         dx = ufl.dx(metadata={"quadrature_degree": 1})
         deps = ufl.derivative(eps, u, v)
         force = self._t * ufl.dot(S, deps) * dx
+        if not self.wrinkling:
+            # the per-step force: the same values from the reference gradient (module doc)
+            frame = compat.cellwise_field(mesh, reference_frame_data(compat.cell_coordinates(mesh, 3),
+                                                                     self.direction))
+            eps_r, deps_r = reference_force_kinematics(u, v, frame)
+            epsv_r = ufl.variable(eps_r)
+            S_r = self._Spre + self.law.stress_ufl(epsv_r, self.law_constants)[0]
+            self._step_force_ufl = self._t * ufl.dot(S_r, deps_r) * dx
+            self._static_fields = (frame,)
         self.has_energy = psi is not None
         if psi is not None:
             energy = self._t * psi * dx
@@ -216,7 +264,6 @@ class Membrane(FemComponent):
             S = self._stress_expr
             T = S[0] * ufl.outer(e1, e1) + S[1] * ufl.outer(e2, e2) + S[2] * (ufl.outer(e1, e2) + ufl.outer(e2, e1))
             self._stress_eval = fem.Expression(T, np.array([[1.0 / 3.0, 1.0 / 3.0]]))
-        from . import compat
         nc = self.V.mesh.topology.index_map(2).size_local
         cells = np.arange(nc, dtype=np.int32)
         vals = self._stress_eval.eval(cells).reshape(nc, 3, 3)
