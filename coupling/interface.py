@@ -15,8 +15,14 @@ displacement since the rebuild exceed margin/2, and after anything but exactly o
 (relaxation, a loaded state, a restored checkpoint). So a far triangle is always more than
 margin/2 from every rock, in reality and in the DEM's copy: it can touch nothing, and the
 contact forces, hence the results, are those of the full gather (tested bit for bit).
-Per step this costs one pass over the owned displacement (Numba) and one scalar allreduce
-under MPI, instead of moving every interface node to every rank.
+The node part of that test is a bound: the exact largest displacement since the rebuild,
+taken at the last exact pass, plus the structure's largest node step of every step since
+(`Structure.max_node_step`); the exact pass over the owned nodes (and its scalar allreduce
+under MPI) runs only when the bound alone would call for a rebuild. So a step costs no pass
+over the nodes and does not move every interface node to every rank.
+
+Forces: `push` writes every interface node; `push_rows` writes only the rows that changed
+(those with a force now or at the previous `push_rows`), for the DEM's sparse node forces.
 """
 import numpy as np
 
@@ -47,6 +53,10 @@ class NetInterface:
         self._loc_flat = (3 * self._loc[:, None] + k3).ravel()
         self._own_flat = None if len(self._own) == n else (3 * self._own[:, None] + k3).ravel()
         self.force = np.zeros((n, 3))
+        # local flat offsets of each interface node's 3 dofs on this rank, -1 if not owned
+        self._loc_of = np.full((n, 3), -1, np.int64)
+        self._loc_of[self._own] = self._loc_flat.reshape(-1, 3)
+        self._pushed = None        # rows written by the last push_rows (None: after a full push)
         # near-rock restriction (off until `track`)
         self._dem = None
         self._near_scatter = None
@@ -88,10 +98,15 @@ class NetInterface:
             return True
         pos = self._dem.pos
         d_rock = float(np.sqrt(max_displacement2(pos, self._pos_ref))) if pos.shape == self._pos_ref.shape else np.inf
+        # nodes: the bound first (the exact value of the last pass + the steps since)
+        self._d_steps += self.structure.max_node_step
+        if d_rock + self._d_exact + self._d_steps <= 0.5 * self.margin:
+            return False
         d_node = float(np.sqrt(max_displacement2(st.u.reshape(-1, 3), self._u_ref))) if st.n_owned else 0.0
         if st.comm.size > 1:
             from mpi4py import MPI
             d_node = st.comm.allreduce(d_node, op=MPI.MAX)
+        self._d_exact, self._d_steps = d_node, 0.0
         return d_rock + d_node > 0.5 * self.margin
 
     def _build_near(self):
@@ -119,6 +134,8 @@ class NetInterface:
         self._near_flat = (3 * self._near[:, None] + np.arange(3)).ravel()
         self._pos_ref = self._dem.pos.copy()
         self._u_ref = st.u.reshape(-1, 3).copy()
+        self._d_exact = 0.0          # node displacement since the rebuild: exact part [m]
+        self._d_steps = 0.0          # ... and the bound of the steps since that pass [m]
 
     # -- per step -------------------------------------------------------------------------
     def pull(self):
@@ -149,6 +166,21 @@ class NetInterface:
         """Set the contact forces ON the nodes [N] (n, 3) as the structure's external force."""
         f = np.ascontiguousarray(forces).reshape(-1)
         self.structure.state.f_ext[self._loc_flat] = f if self._own_flat is None else f[self._own_flat]
+        self._pushed = None
+
+    def push_rows(self, forces, rows):
+        """The same as `push(forces)` for a force array (n, 3) that is zero outside the
+        interface rows `rows` (may repeat): writes only those rows and the rows of the
+        previous push_rows call (now zero or changed). After a `push` (or first) it pushes all."""
+        rows = np.asarray(rows, dtype=np.int64)
+        if self._pushed is None:
+            self.push(forces)
+        else:
+            both = np.concatenate((self._pushed, rows))
+            loc = self._loc_of[both].reshape(-1)
+            own = loc >= 0
+            self.structure.state.f_ext[loc[own]] = forces[both].reshape(-1)[own]
+        self._pushed = rows.copy()
 
     def min_free_node_mass(self):
         """Smallest lumped mass [kg] of a free interface node (collective), inf if none."""

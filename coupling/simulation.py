@@ -42,6 +42,8 @@ class Simulation:
         self.structure = None
         self.dem = None
         self.interface = None
+        # rows of the caller's interface-force array (f_avg of _dem_advance) that are not zero
+        self._f_rows = np.zeros(0, np.int64)
         structural = scene["membrane"] or scene["truss"] or scene["sliding_cable"]
         if structural:
             from .build_structure import build_structure
@@ -358,10 +360,16 @@ class Simulation:
             from tqdm import tqdm
             bar = tqdm(total=self.n_steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
         f_avg = np.zeros((len(itf.nodes), 3)) if itf is not None else None
+        self._f_rows = np.zeros(0, np.int64)       # rows of f_avg that are not zero
 
         def checkpoint(at_step):
             if ck_dir is None:
                 return
+            if itf is not None:
+                # the node positions / velocities the DEM last saw (with one DEM step per
+                # structure step _dem_advance does not keep its own copy)
+                np.copyto(x_old, itf.x)
+                np.copyto(v_old, itf.v)
             loop.update(step=at_step, peak=peak, max_u=max_u, max_err=max_err, e0=e0, scale=scale, dem_e=dem_e,
                         x_old=x_old, v_old=v_old, prev_cols=prev_cols, warned=warned,
                         wall=loop_wall0 + time.perf_counter() - t0)
@@ -571,6 +579,7 @@ class Simulation:
         if getattr(self, "_weak", None) is None:
             x, v = self.interface.pull()
             self._weak = (x.copy(), v.copy(), np.zeros((len(self.interface.nodes), 3)))
+            self._f_rows = np.zeros(0, np.int64)
         x_old, v_old, f = self._weak
         self.structure.step(self.dt)
         self._dem_advance(x_old, v_old, f, self.dt, 1)
@@ -587,6 +596,16 @@ class Simulation:
         # after a near-only gather the DEM's nodes moved by at most the structure's largest
         # node step (far nodes keep their values): a bound that spares the DEM a node pass
         hint = None if itf.last_pull_full else self.structure.max_node_step * (1.0 + 1e-9) + 1e-12
+        if nsub == 1:
+            # one DEM step: only the rows the contacts touch now or touched last step change
+            # (x_old / v_old are not needed: the checkpoint takes them from the interface)
+            dem.set_triangle_nodes(x_new, v_new, self.net_set, hint)
+            dem.step(dt)
+            rows = np.concatenate((self._f_rows, dem.triangle_touched_nodes(self.net_set)))
+            f_avg[rows] = dem.triangle_node_forces(self.net_set)[rows]
+            self._f_rows = rows[len(self._f_rows):].copy()
+            itf.push_rows(f_avg, self._f_rows)
+            return
         h = dt / nsub
         for k in range(1, nsub + 1):
             a = k / nsub
@@ -598,8 +617,7 @@ class Simulation:
                 np.copyto(f_avg, dem.triangle_node_forces(self.net_set))
             else:
                 f_avg += dem.triangle_node_forces(self.net_set)
-        if nsub > 1:
-            f_avg /= nsub
+        f_avg /= nsub
         itf.push(f_avg)
         x_old[:] = x_new
         v_old[:] = v_new

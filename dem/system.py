@@ -340,6 +340,12 @@ class DemSystem:
         (n_nodes, 3), zero on untouched nodes.  The array is reused: copy it to keep it."""
         return self.triangle_sets[set_id].node_force
 
+    def triangle_touched_nodes(self, set_id=0):
+        """Ids of the nodes of a triangle set that may carry a force after the last step (a
+        view, may repeat): triangle_node_forces is zero on every other node."""
+        ts = self.triangle_sets[set_id]
+        return ts._touched[:ts._n_touched]
+
     def triangle_node_forces_sparse(self, set_id=0):
         """(node_ids (k,), forces (k,3) N) of the nodes with a non-zero force (unique ids)."""
         ts = self.triangle_sets[set_id]
