@@ -52,7 +52,6 @@ class NetInterface:
         k3 = np.arange(3)
         self._loc_flat = (3 * self._loc[:, None] + k3).ravel()
         self._own_flat = None if len(self._own) == n else (3 * self._own[:, None] + k3).ravel()
-        self.force = np.zeros((n, 3))
         # local flat offsets of each interface node's 3 dofs on this rank, -1 if not owned
         self._loc_of = np.full((n, 3), -1, np.int64)
         self._loc_of[self._own] = self._loc_flat.reshape(-1, 3)

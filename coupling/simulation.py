@@ -42,8 +42,6 @@ class Simulation:
         self.structure = None
         self.dem = None
         self.interface = None
-        # rows of the caller's interface-force array (f_avg of _dem_advance) that are not zero
-        self._f_rows = np.zeros(0, np.int64)
         structural = scene["membrane"] or scene["truss"] or scene["sliding_cable"]
         if structural:
             from .build_structure import build_structure
@@ -359,8 +357,7 @@ class Simulation:
         if progress:
             from tqdm import tqdm
             bar = tqdm(total=self.n_steps, initial=start, unit="step", dynamic_ncols=True, file=sys.stderr)
-        f_avg = np.zeros((len(itf.nodes), 3)) if itf is not None else None
-        self._f_rows = np.zeros(0, np.int64)       # rows of f_avg that are not zero
+        f_avg = np.zeros((len(itf.nodes), 3)) if (itf is not None and nsub > 1) else None
 
         def checkpoint(at_step):
             if ck_dir is None:
@@ -575,18 +572,15 @@ class Simulation:
         """One weakly coupled step of dt outside `run` (tests, benchmarks, studies driving the
         loop themselves): structure t_n -> t_n+1 with the interface force of t_n, then the DEM
         with the new node positions. Returns the forces on the interface nodes of t_n+1 (a
-        reused array). The interface buffers persist between calls."""
-        if getattr(self, "_weak", None) is None:
-            x, v = self.interface.pull()
-            self._weak = (x.copy(), v.copy(), np.zeros((len(self.interface.nodes), 3)))
-            self._f_rows = np.zeros(0, np.int64)
-        x_old, v_old, f = self._weak
+        reused array: the DEM's)."""
         self.structure.step(self.dt)
-        self._dem_advance(x_old, v_old, f, self.dt, 1)
-        return f
+        self._dem_advance(None, None, None, self.dt, 1)
+        return self.dem.triangle_node_forces(self.net_set)
 
     def _dem_advance(self, x_old, v_old, f_avg, dt, nsub):
-        """DEM from t_n to t_n+1 in nsub sub-steps; the net nodes move linearly in time."""
+        """DEM from t_n to t_n+1 in nsub sub-steps; the net nodes move linearly in time from
+        x_old, v_old (the nodes of t_n, updated here) and the sub-steps' forces are averaged in
+        f_avg (n, 3). With nsub = 1 none of the three is used (pass None)."""
         dem, itf = self.dem, self.interface
         if itf is None:
             for _ in range(nsub):
@@ -597,14 +591,11 @@ class Simulation:
         # node step (far nodes keep their values): a bound that spares the DEM a node pass
         hint = None if itf.last_pull_full else self.structure.max_node_step * (1.0 + 1e-9) + 1e-12
         if nsub == 1:
-            # one DEM step: only the rows the contacts touch now or touched last step change
-            # (x_old / v_old are not needed: the checkpoint takes them from the interface)
+            # one DEM step: its node forces are zero outside the nodes it touched (it clears
+            # last step's), so only those rows and last step's change
             dem.set_triangle_nodes(x_new, v_new, self.net_set, hint)
             dem.step(dt)
-            rows = np.concatenate((self._f_rows, dem.triangle_touched_nodes(self.net_set)))
-            f_avg[rows] = dem.triangle_node_forces(self.net_set)[rows]
-            self._f_rows = rows[len(self._f_rows):].copy()
-            itf.push_rows(f_avg, self._f_rows)
+            itf.push_rows(dem.triangle_node_forces(self.net_set), dem.triangle_touched_nodes(self.net_set))
             return
         h = dt / nsub
         for k in range(1, nsub + 1):

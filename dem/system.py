@@ -341,16 +341,14 @@ class DemSystem:
         return self.triangle_sets[set_id].node_force
 
     def triangle_touched_nodes(self, set_id=0):
-        """Ids of the nodes of a triangle set that may carry a force after the last step (a
-        view, may repeat): triangle_node_forces is zero on every other node."""
-        ts = self.triangle_sets[set_id]
-        return ts._touched[:ts._n_touched]
+        """Ids of the nodes of a triangle set that may carry a force after the last step (may
+        repeat): triangle_node_forces is zero on every other node."""
+        return self.triangle_sets[set_id].touched_nodes()
 
     def triangle_node_forces_sparse(self, set_id=0):
         """(node_ids (k,), forces (k,3) N) of the nodes with a non-zero force (unique ids)."""
-        ts = self.triangle_sets[set_id]
-        ids = np.unique(ts.touched_nodes())
-        return ids, ts.node_force[ids].copy()
+        ids = np.unique(self.triangle_touched_nodes(set_id))
+        return ids, self.triangle_sets[set_id].node_force[ids].copy()
 
     @property
     def positions(self):

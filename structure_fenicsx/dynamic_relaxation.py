@@ -33,7 +33,7 @@ def _scale_masses(structure, dt_target):
     m_true = st.m.copy()
     lo, hi = st.node_range
     st.m[:] = m_true * np.repeat(factor[lo:hi], 3)
-    structure.inv_m = np.where(structure.free, 1.0 / np.where(st.m > 0, st.m, 1.0), 0.0)
+    structure.update_inverse_mass()
     return m_true
 
 
@@ -75,6 +75,6 @@ def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, m
         structure.damping = damping
         if m_true is not None:
             st.m[:] = m_true
-            structure.inv_m = np.where(structure.free, 1.0 / np.where(st.m > 0, st.m, 1.0), 0.0)
+            structure.update_inverse_mass()
         st.v[:] = 0.0
         structure._started = False

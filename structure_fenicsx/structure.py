@@ -117,7 +117,7 @@ class Structure:
             used[nodes[masses > 0]] = True
         fixed3[~used[st.node_range[0]:st.node_range[1]]] = 1.0
         self.free = st.fixed == 0.0
-        self.inv_m = np.where(self.free, 1.0 / np.where(st.m > 0, st.m, 1.0), 0.0)
+        self.update_inverse_mass()
         self.f_grav = (m3 * self.gravity[None, :]).ravel()
         self.f_load = np.zeros_like(st.u)
         f3 = self.f_load.reshape(-1, 3)
@@ -350,6 +350,12 @@ class Structure:
     def displacement(self):
         """(N, 3) global displacement on every rank (collective)."""
         return gather_global_displacement(self.state)
+
+    def update_inverse_mass(self):
+        """inv_m [1/kg] from the current lumped masses (0 on held dofs): call after changing
+        `state.m` (the relaxation's fictitious masses)."""
+        m = self.state.m
+        self.inv_m = np.where(self.free, 1.0 / np.where(m > 0, m, 1.0), 0.0)
 
     def set_displacement(self, U):
         """Set the displacement from a global (N, 3) array [m] given on every rank (each
