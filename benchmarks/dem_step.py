@@ -99,7 +99,7 @@ def run(case, steps, repeats, hint=True):
     return {"us": statistics.median(per_step), "all": per_step,
             "contacts": float(np.mean(contacts)), "max_contacts": int(max(contacts)),
             "rebuilds": rebuilds, "steps": steps * repeats,
-            "pairs": int(ts._pairs[1].shape[0]), "rock_y": float(s.pos[0, 1]),
+            "pairs": int(ts.pairs[1].shape[0]), "rock_y": float(s.pos[0, 1]),
             "node_force_sum": float(np.abs(f).sum())}
 
 

@@ -284,14 +284,7 @@ class Simulation:
         dem, itf = self.dem, self.interface
         if dem is None or itf is None:
             return
-        if dem._dirty:
-            dem._pack()
-        if not dem._forces_valid:
-            # the same as the start of DemSystem.step (dt = 0: no spring increment, no dissipation)
-            dem.force[:] = dem.mass[:, None] * dem.gravity[None, :]
-            dem.torque[:] = 0.0
-            dem._contact_forces(0.0)
-            dem._forces_valid = True
+        dem.initial_forces()
         itf.push(dem.triangle_node_forces(self.net_set))
 
     def run(self, progress=None, restart=None, stop_after=None, handle_signals=False):

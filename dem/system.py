@@ -6,7 +6,7 @@ Coupling protocol (staggered, one DEM step per call; t_n -> t_{n+1}):
     system.step(dt)                        # rocks to t_{n+1}; contact forces at t_{n+1}
     f = system.triangle_node_forces()      # (n_nodes, 3) N, force ON the nodes at t_{n+1}
 
-Inside `step`: half kick of the rocks with the forces of the previous step, drift to t_{n+1},
+Inside `step` (one compiled call, dem.system_step): half kick of the rocks with the forces of the previous step, drift to t_{n+1},
 contact forces against the triangles at the positions just set, second half kick.  So the
 structure advanced with the DEM forces of t_n gives the nodes of t_{n+1}, which give the DEM
 forces of t_{n+1}: a consistent central-difference staggering with no extra lag.
@@ -25,12 +25,70 @@ from .contact_search import find_sphere_pairs
 from .hertz_mindlin import (ContactMaterial, damping_ratio, effective_shear, effective_young,
                             pair_friction_restitution)
 from .quaternion import quat_from_matrix, quat_multiply
-from .rigid_body import derive_all, kick, kick_drift, kinetic_energies, update_spheres
+from .rigid_body import derive_all, kick, kinetic_energies, update_spheres
 from .sphere_contact import rocks_may_touch, sphere_contacts
+from .system_step import (DONE, N_ROCK_ROWS, R_ANGMOM, R_FORCE, R_INERTIA, R_OMEGA, R_POS,
+                          R_TORQUE, R_VEL, S_BODY, S_X, dem_step, entry_point)
 from .triangle_set import TriangleSet
-from .walls import Plane, plane_contacts
+from .walls import Plane
 
 STEPS_PER_CONTACT_WARN = 20
+
+
+# attribute -> (block, row): the rock and sphere arrays are views of two blocks
+_ROCK_VIEWS = (("pos", R_POS), ("vel", R_VEL), ("angmom", R_ANGMOM), ("omega", R_OMEGA),
+               ("force", R_FORCE), ("torque", R_TORQUE), ("inertia", R_INERTIA))
+_SPHERE_VIEWS = (("sph_x", S_X), ("sph_body", S_BODY))
+
+
+def _null_set():
+    """Arguments of dem_step standing for 'no triangle set' (n_sets = 0), typed like
+    TriangleSet.kernel_args."""
+    f2 = np.zeros((0, 3))
+    i2 = np.zeros((0, 3), np.int64)
+    i1 = np.zeros(1, np.int64)
+    return (f2, f2, i2, i1, np.zeros((2, 0, 3)), np.zeros((2, 1), np.int64),
+            np.zeros((2, 0, 5), np.int64), np.zeros((2, 0, 7)), np.zeros((2, 0), np.int64), i1,
+            np.zeros((0, 21)), np.zeros((0, 4)), i1, np.zeros(1), f2)
+
+
+class _Plan:
+    """The argument tuple of dem_step (after dt, drift, kick_after, first) for the current
+    arrays, and the function to call with it (not state: snapshots skip it; rebuilt whenever
+    an array in it is replaced)."""
+
+    def __init__(self, s, after_rebuild=None):
+        self.set_args = [ts.kernel_args() for ts in s.triangle_sets]
+        self.rate = np.zeros(1)
+        sets = tuple(self.set_args) if self.set_args else (_null_set(),)
+        self.args = (s._rb, s.quat, s.rotm, s.mass, s.gravity, s._sb, s.sph_r, s.sph_rock,
+                     s.plane_p, s.plane_n, s.par_pl, s.plane_xi, s.plane_active, s._pl_acc,
+                     sets, len(self.set_args), self.rate)
+        # the caller's node arrays: every other array here is the system's own, of fixed
+        # dtype, rank and layout, so a plan remade after a pair-list rebuild with the same
+        # node arrays has the same argument types and keeps the resolved entry
+        self.nodes = [(ts.x, ts.v) for ts in s.triangle_sets]
+        p = after_rebuild
+        if p is not None and p.resolved and all(
+                a is b and c is d for (a, c), (b, d) in zip(self.nodes, p.nodes)):
+            self.fn, self.resolved = p.fn, True
+        else:
+            self.fn = dem_step     # the dispatcher until it has compiled for these types
+            self.resolved = False
+
+    def call(self, dt, drift, kick_after, first):
+        st = self.fn(dt, drift, kick_after, first, *self.args)
+        if not self.resolved:
+            self.fn = entry_point(self.args)
+            self.resolved = True
+        return st
+
+    def current(self, triangle_sets):
+        """False if a triangle set replaced one of its arrays since."""
+        for ts, a in zip(triangle_sets, self.set_args):
+            if ts._args is not a:
+                return False
+        return True
 
 
 def _vec3(v, what):
@@ -49,19 +107,39 @@ class DemSystem:
     """
 
     def __init__(self, gravity=(0.0, -9.81, 0.0)):
-        self.gravity = _vec3(gravity, "gravity")
+        self._plan = None
+        self.gravity = gravity
         self.rocks = []            # (Cluster, ContactMaterial, name)
         self.planes = []
         self.triangle_sets = []
-        self.pos = np.zeros((0, 3))
-        self.vel = np.zeros((0, 3))
+        self._rb = np.zeros((N_ROCK_ROWS, 0, 3))    # rock block (dem.system_step), views:
+        self._bind()                                  # pos, vel, angmom, omega, force, ...
         self.quat = np.zeros((0, 4))
-        self.angmom = np.zeros((0, 3))
+        self.mass = np.zeros(0)
         self.time = 0.0
         self.n_steps = 0
         self._dirty = True
         self._forces_valid = False
         self._checked = (None, -1.0)
+
+    @property
+    def gravity(self):
+        """Gravitational acceleration (3,) m/s^2."""
+        return self._gravity
+
+    @gravity.setter
+    def gravity(self, g):
+        self._gravity = _vec3(g, "gravity")
+        self._plan = None
+
+    def _bind(self):
+        """(Re)derive the views pos, vel, ... (rock block) and sph_x, sph_body (sphere block)."""
+        for name, row in _ROCK_VIEWS:
+            self.__dict__[name] = self._rb[row]
+        if "_sb" in self.__dict__:
+            for name, row in _SPHERE_VIEWS:
+                self.__dict__[name] = self._sb[row]
+        self._plan = None
 
     # ------------------------------------------------------------------ building
     def add_rock(self, cluster, material, position=None, velocity=(0, 0, 0),
@@ -97,10 +175,15 @@ class DemSystem:
         quat_to_matrix(q0, R)
         L = R @ (cluster.inertia * (R.T @ w))
         self.rocks.append((cluster, material, name))
-        self.pos = np.vstack([self.pos, x])
-        self.vel = np.vstack([self.vel, v])
+        row = np.zeros((N_ROCK_ROWS, 1, 3))
+        row[R_POS, 0] = x
+        row[R_VEL, 0] = v
+        row[R_ANGMOM, 0] = L
+        row[R_INERTIA, 0] = cluster.inertia
+        self._rb = np.concatenate([self._rb, row], axis=1)
         self.quat = np.vstack([self.quat, q0])
-        self.angmom = np.vstack([self.angmom, L])
+        self.mass = np.append(self.mass, cluster.mass)
+        self._bind()
         self._dirty = True
         return len(self.rocks) - 1
 
@@ -137,8 +220,8 @@ class DemSystem:
         if self._dirty:
             return
         # only the pair parameters change; contact history and pair list stay
-        ts.par = np.array([self._pair_params(m, material) for _, m, _ in self.rocks]
-                          ).reshape(len(self.rocks), 4)
+        ts.set_params(np.array([self._pair_params(m, material) for _, m, _ in self.rocks]
+                               ).reshape(len(self.rocks), 4))
 
     @staticmethod
     def _pair_params(m1, m2):
@@ -151,18 +234,17 @@ class DemSystem:
         if not self.rocks:
             raise ValueError("DEM system has no rocks")
         nr = len(self.rocks)
-        self.mass = np.array([c.mass for c, _, _ in self.rocks])
-        self.inertia = np.array([c.inertia for c, _, _ in self.rocks])
         self.sph_rock = np.concatenate([np.full(c.n_spheres, i, np.int64)
                                         for i, (c, _, _) in enumerate(self.rocks)])
-        self.sph_body = np.ascontiguousarray(np.vstack([c.positions for c, _, _ in self.rocks]))
+        body = np.vstack([c.positions for c, _, _ in self.rocks])
+        self._sb = np.zeros((2,) + body.shape)      # sphere block: world centres, body offsets
+        self._sb[S_BODY] = body
+        self._bind()
         self.sph_r = np.concatenate([c.radii for c, _, _ in self.rocks])
-        self.sph_x = np.zeros_like(self.sph_body)
         self.bound_r = np.array([c.bounding_radius for c, _, _ in self.rocks])
         self.rotm = np.zeros((nr, 3, 3))
-        self.omega = np.zeros((nr, 3))
-        self.force = self.mass[:, None] * self.gravity[None, :]
-        self.torque = np.zeros((nr, 3))
+        self.force[:] = self.mass[:, None] * self.gravity[None, :]
+        self.torque[:] = 0.0
         derive_all(self.quat, self.angmom, self.inertia, self.rotm, self.omega)
         update_spheres(self.pos, self.rotm, self.sph_rock, self.sph_body, self.sph_x)
 
@@ -185,7 +267,7 @@ class DemSystem:
         self._pl_acc[2] = 0.0
         self._ss_acc[2] = 0.0
         for ts in self.triangle_sets:
-            ts.par = np.array([pair(m, ts.material) for m in mats]).reshape(nr, 4)
+            ts.set_params(np.array([pair(m, ts.material) for m in mats]).reshape(nr, 4))
             ts.reset_contacts(ns)
         z = np.zeros(ns + 1, np.int64)
         self._ss_h = (z, np.zeros(0, np.int64), np.zeros((0, 4)))
@@ -193,6 +275,7 @@ class DemSystem:
         self._skin = 0.3 * float(self.sph_r.max())
         self._dirty = False
         self._forces_valid = False
+        self._plan = None
 
     # ------------------------------------------------------------------ stepping
     def set_triangle_nodes(self, x, v=None, set_id=0, max_move=None):
@@ -202,18 +285,33 @@ class DemSystem:
         (see TriangleSet.set_nodes)."""
         self.triangle_sets[set_id].set_nodes(x, v, max_move)
 
-    def _contact_forces(self, dt):
+    def _run(self, dt, drift, kick_after):
+        """dem_step, with the pair-list rebuilds it asks for, the sphere-sphere contacts and
+        (for several rocks) the second half kick; returns the largest approach speed of the
+        contacts that began (m/s)."""
+        plan = self._plan
+        if plan is None or not plan.current(self.triangle_sets):
+            plan = self._plan = _Plan(self)
+        st = plan.call(dt, drift, kick_after, -1)
+        while st >= 0:
+            ts = self.triangle_sets[st]
+            ts.rebuild(self.sph_x, self.sph_r, ts.skin if ts.skin is not None else self._skin)
+            plan = self._plan = _Plan(self, after_rebuild=plan)
+            st = plan.call(dt, drift, kick_after, st)
+        if st <= -3:
+            raise self.triangle_sets[-3 - st].overflow_error()
+        rate = plan.rate[0]
+        if st != DONE:
+            rate = max(rate, self._sphere_sphere(dt))
+            if kick_after:
+                kick(dt, self.vel, self.angmom, self.mass, self.force, self.torque, self.quat,
+                     self.inertia, self.rotm, self.omega)
+        return rate
+
+    def _sphere_sphere(self, dt):
+        """Contacts between the spheres of different rocks (fresh cell list); returns the
+        largest approach speed of the contacts that began (m/s)."""
         rate = 0.0
-        if self.planes:
-            rate = plane_contacts(dt, self.plane_p, self.plane_n, self.sph_x, self.sph_r,
-                                  self.sph_rock, self.pos, self.vel, self.omega, self.mass,
-                                  self.par_pl, self.force, self.torque, self.plane_xi,
-                                  self.plane_active, self._pl_acc)
-        for ts in self.triangle_sets:
-            skin = ts.skin if ts.skin is not None else self._skin
-            r = ts.compute(dt, self.sph_x, self.sph_r, self.sph_rock, self.pos, self.vel,
-                           self.omega, self.mass, ts.par, self.force, self.torque, skin)
-            rate = max(rate, r)
         self._ss_elastic = 0.0
         if len(self.rocks) > 1 and rocks_may_touch(self.pos, self.bound_r):
             off, partner = find_sphere_pairs(self.sph_x, self.sph_r, self.sph_rock)
@@ -222,38 +320,38 @@ class DemSystem:
             no = np.zeros_like(ho)
             nj = np.zeros(n, np.int64)
             nx = np.zeros((n, 4))
-            nc, r = sphere_contacts(dt, off, partner, self.sph_x, self.sph_r, self.sph_rock,
-                                    self.pos, self.vel, self.omega, self.mass, self.par_rr,
-                                    self.force, self.torque, ho, hj, hx, no, nj, nx,
-                                    self._ss_acc)
+            nc, rate = sphere_contacts(dt, off, partner, self.sph_x, self.sph_r, self.sph_rock,
+                                       self.pos, self.vel, self.omega, self.mass, self.par_rr,
+                                       self.force, self.torque, ho, hj, hx, no, nj, nx,
+                                       self._ss_acc)
             self._ss_h = (no, nj[:nc], nx[:nc])
             self._ss_elastic = self._ss_acc[2]
-            rate = max(rate, r)
         elif self._ss_h[1].shape[0]:
             ns = self.sph_r.shape[0]
             self._ss_h = (np.zeros(ns + 1, np.int64), np.zeros(0, np.int64), np.zeros((0, 4)))
         return rate
 
+    def initial_forces(self):
+        """Compute the forces and torques at the current state if no step has (since rocks or
+        surfaces were added), so the first half kick uses them; the first step calls it, a
+        coupling may call it earlier to hand the initial contact forces to its structure.
+        dt = 0: no time passes, so no spring increment and no dissipation is booked."""
+        if self._dirty:
+            self._pack()
+        if not self._forces_valid:
+            self.force[:] = self.mass[:, None] * self.gravity[None, :]
+            self.torque[:] = 0.0
+            self._run(0.0, False, False)
+            self._forces_valid = True
+
     def step(self, dt):
         """Advance all rocks by dt (s): velocity Verlet + free-rotor splitting; contacts at the
         new positions.  Warns (warnings.warn) if dt resolves a contact by fewer than 20 steps."""
-        if self._dirty:
-            self._pack()
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"time step {dt} must be > 0")
-        if not self._forces_valid:
-            # forces at the initial state, so the first half kick uses them (dt = 0: no time
-            # passes, so no spring increment and no dissipation is booked)
-            self.force[:] = self.mass[:, None] * self.gravity[None, :]
-            self.torque[:] = 0.0
-            self._contact_forces(0.0)
-            self._forces_valid = True
-        kick_drift(dt, self.pos, self.vel, self.quat, self.angmom, self.mass, self.inertia,
-                   self.force, self.torque, self.gravity, self.rotm, self.omega, self.sph_rock,
-                   self.sph_body, self.sph_x)
-        rate = self._contact_forces(dt)
-        kick(dt, self.vel, self.angmom, self.mass, self.force, self.torque, self.quat,
-             self.inertia, self.rotm, self.omega)
+        if self._dirty or not self._forces_valid:
+            self.initial_forces()
+        rate = self._run(float(dt), True, True)
         self.time += dt
         self.n_steps += 1
         if dt != self._checked[0] or rate > self._checked[1]:
@@ -274,8 +372,12 @@ class DemSystem:
 
     # ------------------------------------------------------------------ save / restore
     # (strong coupling: repeat one step from the same state with other node positions)
-    _SNAP_SKIP = frozenset(("rocks", "planes", "triangle_sets"))   # configuration, not state
-    _SNAP_SKIP_SET = frozenset(("x", "v"))   # node position/velocity references (the caller's)
+    # configuration, not state, and what is re-derived after a restore: the views of the
+    # rock / sphere blocks and the kernel argument tuples
+    _SNAP_SKIP = frozenset(("rocks", "planes", "triangle_sets", "_plan")
+                           + tuple(n for n, _ in _ROCK_VIEWS + _SPHERE_VIEWS))
+    # the node arrays are the caller's references; node_force and _x_ref are views of _nodal
+    _SNAP_SKIP_SET = frozenset(("x", "v", "node_force", "_x_ref", "_args"))
 
     @staticmethod
     def _is_state(value):
@@ -290,13 +392,13 @@ class DemSystem:
         return False
 
     @staticmethod
-    def _snap_attrs(obj, skip, memo):
-        return {k: copy.deepcopy(v, memo) for k, v in obj.__dict__.items()
+    def _snap_attrs(obj, skip):
+        return {k: copy.deepcopy(v) for k, v in obj.__dict__.items()
                 if k not in skip and DemSystem._is_state(v)}
 
     @staticmethod
-    def _restore_attrs(obj, saved, skip, memo):
-        fresh = copy.deepcopy(saved, memo)   # copies again: a snapshot can be restored many times
+    def _restore_attrs(obj, saved, skip):
+        fresh = copy.deepcopy(saved)   # copies again: a snapshot can be restored many times
         for k in [k for k, v in obj.__dict__.items()
                   if k not in skip and k not in fresh and DemSystem._is_state(v)]:
             delattr(obj, k)                   # created after the snapshot (e.g. by a first step)
@@ -310,14 +412,9 @@ class DemSystem:
         attributes are covered without listing them.  Not copied: the triangle sets' node
         position/velocity arrays (`set_triangle_nodes` references the caller's arrays; set
         them again after `restore_state`) and configuration objects (materials, clusters)."""
-        memo = {}
-        for ts in self.triangle_sets:
-            for k in self._SNAP_SKIP_SET:     # aliases of the node arrays stay references
-                if k in ts.__dict__:
-                    memo[id(ts.__dict__[k])] = ts.__dict__[k]
         return {"n_rocks": len(self.rocks), "n_planes": len(self.planes),
-                "system": self._snap_attrs(self, self._SNAP_SKIP, memo),
-                "sets": [self._snap_attrs(ts, self._SNAP_SKIP_SET, memo) for ts in self.triangle_sets]}
+                "system": self._snap_attrs(self, self._SNAP_SKIP),
+                "sets": [self._snap_attrs(ts, self._SNAP_SKIP_SET) for ts in self.triangle_sets]}
 
     def restore_state(self, snapshot):
         """Return to the state of `save_state` (same rocks, planes and triangle sets): a step
@@ -325,14 +422,11 @@ class DemSystem:
         if (snapshot["n_rocks"], snapshot["n_planes"], len(snapshot["sets"])) != \
                 (len(self.rocks), len(self.planes), len(self.triangle_sets)):
             raise ValueError("restore_state: rocks, planes or triangle sets were added after the snapshot")
-        memo = {}
-        for ts in self.triangle_sets:
-            for k in self._SNAP_SKIP_SET:
-                if k in ts.__dict__:
-                    memo[id(ts.__dict__[k])] = ts.__dict__[k]
-        self._restore_attrs(self, snapshot["system"], self._SNAP_SKIP, memo)
+        self._restore_attrs(self, snapshot["system"], self._SNAP_SKIP)
+        self._bind()
         for ts, saved in zip(self.triangle_sets, snapshot["sets"]):
-            self._restore_attrs(ts, saved, self._SNAP_SKIP_SET, memo)
+            self._restore_attrs(ts, saved, self._SNAP_SKIP_SET)
+            ts._bind()
 
     # ------------------------------------------------------------------ outputs
     def triangle_node_forces(self, set_id=0):

@@ -83,12 +83,21 @@ MAXC = 2048  # distinct touching features per sphere kept (a larger count sets t
 
 
 def new_scratch(n_nodes, n_tri):
-    """Work arrays of triangle_contacts, allocated once per triangle set and reused:
-    int (MAXC, 12), float (MAXC, 21), per node (n_nodes, 2) int filled with -1 (the kernel
-    leaves them at -1 again), per triangle (n_tri + 1,) int stamps (the last entry: the
-    counter; stamps only grow, so they never need clearing)."""
-    return (np.zeros((MAXC, 12), np.int64), np.zeros((MAXC, 21)),
-            np.full((n_nodes, 2), -1, np.int64), np.zeros(n_tri + 1, np.int64))
+    """Work arrays of triangle_contacts, allocated once per triangle set and reused, as two
+    blocks (see scratch_views): iw int64 = [iscr (MAXC, 12) | nscr (n_nodes, 2) filled with -1
+    (the kernel leaves it at -1 again) | tstamp (n_tri + 1,) stamps (the last entry: the
+    counter; stamps only grow, so they never need clearing)], fw float64 (MAXC, 21)."""
+    iw = np.zeros(MAXC * 12 + 2 * n_nodes + n_tri + 1, np.int64)
+    iw[MAXC * 12:MAXC * 12 + 2 * n_nodes] = -1
+    return iw, np.zeros((MAXC, 21))
+
+
+@numba.njit(cache=True)
+def scratch_views(iw, n_nodes):
+    """(iscr (MAXC, 12), nscr (n_nodes, 2), tstamp (n_tri + 1,)) views of the block iw."""
+    a = MAXC * 12
+    b = a + 2 * n_nodes
+    return iw[:a].reshape((MAXC, 12)), iw[a:b].reshape((n_nodes, 2)), iw[b:]
 
 
 def cell_coefficients(tris, n_nodes):
@@ -151,6 +160,12 @@ def _at_feature(cnd, cw, x, A):
 
 
 @numba.njit(cache=True)
+def _gap(p, a, b, c):
+    """Distance from coordinate p to the interval [min(a, b, c), max(a, b, c)] (0 inside)."""
+    return max(max(min(a, min(b, c)) - p, p - max(a, max(b, c))), 0.0)
+
+
+@numba.njit(cache=True)
 def _share_node(tris, t, u):
     for i in range(3):
         for j in range(3):
@@ -198,14 +213,14 @@ def _add(m, ck, cnd, cw, cc, enext, vslot, ehead, kind, a, b, t, i0, i1, i2, w0,
 
 
 @numba.njit(cache=True)
-def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
+def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                       sph_rock, pos, vel, omega, mass, par, force, torque, node_force,
                       touched, n_touched, h_off, h_key, h_n, h_xi,
                       nh_off, nh_key, nh_n, nh_xi, touched_new, acc, iscr, fscr, nscr, tstamp):
     """Contact forces of all spheres on one triangle set for one step.
 
-    X, V (n_nodes,3): node positions (m) and velocities (m/s); tris (n_tri,3) node ids;
-    coef (n_tri,9): edge / vertex coefficients and edge neighbours (cell_coefficients);
+    X, V (n_nodes,3): node positions (m) and velocities (m/s); tc (n_tri,12): the triangles'
+    node ids, then their edge / vertex coefficients and edge neighbours (cell_coefficients);
     pair_off/pair_tri: Verlet pair list; sph_*: sphere centres (m), radii (m), rock ids;
     pos, vel, omega, mass: rock centres of mass, velocities, world angular velocities, masses;
     par (n_rocks,4): E*, G*, gamma, mu of each rock against this set.
@@ -250,7 +265,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
     overflow = False
     e_el = 0.0
     nh_off[0] = 0
-    ntri = tris.shape[0]
+    ntri = tc.shape[0]
     for s in range(ns):
         r = sph_r[s]
         r2 = r * r
@@ -266,22 +281,17 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
         tstamp[ntri] = stamp
         for q in range(pair_off[s], pair_off[s + 1]):
             t = pair_tri[q]
-            n0 = tris[t, 0]
-            n1 = tris[t, 1]
-            n2 = tris[t, 2]
+            n0 = tc[t, 0]
+            n1 = tc[t, 1]
+            n2 = tc[t, 2]
             # cheap rejection: the centre is at least r from the triangle's bounding box (a
             # lower bound of the distance to the triangle; the relative margin 1e-9 keeps
             # round-off of the exact test below from ever mattering)
-            e2 = 0.0
-            for a_ in range(3):
-                lo_ = min(X[n0, a_], min(X[n1, a_], X[n2, a_]))
-                hi_ = max(X[n0, a_], max(X[n1, a_], X[n2, a_]))
-                pa = sph_x[s, a_]
-                if pa < lo_:
-                    e2 += (lo_ - pa) * (lo_ - pa)
-                elif pa > hi_:
-                    e2 += (pa - hi_) * (pa - hi_)
-            if e2 > r2_box:
+            # (branch-free: the gap per axis is max(lo - p, p - hi, 0))
+            dx = _gap(px, X[n0, 0], X[n1, 0], X[n2, 0])
+            dy = _gap(py, X[n0, 1], X[n1, 1], X[n2, 1])
+            dz = _gap(pz, X[n0, 2], X[n1, 2], X[n2, 2])
+            if dx * dx + dy * dy + dz * dz > r2_box:
                 continue
             kind, a, b, w0, w1, w2 = closest_feature(px, py, pz, X, n0, n1, n2)
             qx = w0 * X[n0, 0] + w1 * X[n1, 0] + w2 * X[n2, 0]
@@ -306,10 +316,10 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
                 break
             # the edges and vertices this triangle owns (interior ones: coefficient != 0)
             for k in range(3):
-                ce = coef[t, k]
-                u = coef[t, 6 + k]
+                ce = tc[t, 3 + k]
+                u = tc[t, 9 + k]
                 if ce != 0 and (u < 0 or tstamp[u] == stamp):
-                    ke, ea, eb, te = _edge(px, py, pz, X, tris[t, k], tris[t, (k + 1) % 3])
+                    ke, ea, eb, te = _edge(px, py, pz, X, tc[t, k], tc[t, (k + 1) % 3])
                     if ke == EDGE:
                         qx = (1.0 - te) * X[ea, 0] + te * X[eb, 0]
                         qy = (1.0 - te) * X[ea, 1] + te * X[eb, 1]
@@ -327,12 +337,12 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
                                      -1, t, ea, -1, -1, 1.0, 0.0, 0.0, ce)
                         if m < 0:
                             break
-                cv = coef[t, k + 3]
-                u = coef[t, 6 + k]
-                u2 = coef[t, 6 + (k + 2) % 3]
+                cv = tc[t, 6 + k]
+                u = tc[t, 9 + k]
+                u2 = tc[t, 9 + (k + 2) % 3]
                 if cv != 0 and (u < 0 or tstamp[u] == stamp) and \
                         (u2 < 0 or tstamp[u2] == stamp):
-                    v = tris[t, k]
+                    v = tc[t, k]
                     if (px - X[v, 0]) ** 2 + (py - X[v, 1]) ** 2 + (pz - X[v, 2]) ** 2 < r2:
                         m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, v, -1,
                                  t, v, -1, -1, 1.0, 0.0, 0.0, cv)
@@ -365,9 +375,9 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             else:
                 # centre on the surface: fall back to the normal of a triangle holding it
                 t = ck[x, 3]
-                n0 = tris[t, 0]
-                n1 = tris[t, 1]
-                n2 = tris[t, 2]
+                n0 = tc[t, 0]
+                n1 = tc[t, 1]
+                n2 = tc[t, 2]
                 ux = X[n1, 0] - X[n0, 0]; uy = X[n1, 1] - X[n0, 1]; uz = X[n1, 2] - X[n0, 2]
                 vx = X[n2, 0] - X[n0, 0]; vy = X[n2, 1] - X[n0, 1]; vz = X[n2, 2] - X[n0, 2]
                 fx = uy * vz - uz * vy
@@ -411,7 +421,7 @@ def triangle_contacts(dt, X, V, tris, coef, pair_off, pair_tri, sph_x, sph_r,
             score = 0.5
             for o in range(nold):
                 oo = h0 + o
-                if used[o] != 0 or not _share_node(tris, h_key[oo, 3], ck[x, 3]):
+                if used[o] != 0 or not _share_node(tc, h_key[oo, 3], ck[x, 3]):
                     continue
                 dot = h_n[oo, 0] * gn[y, 0] + h_n[oo, 1] * gn[y, 1] + h_n[oo, 2] * gn[y, 2]
                 if dot > score:

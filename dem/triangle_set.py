@@ -9,20 +9,39 @@ history (tangential springs per sphere-feature pair, double-buffered) and energy
 """
 import numpy as np
 
-from .contact_search import (build_sphere_triangle_pairs, node_triangle_adjacency,
-                             pair_list_valid)
+from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
 from .hertz_mindlin import ContactMaterial
-from .triangle_contact import MAXC, cell_coefficients, new_scratch, triangle_contacts
+from .triangle_contact import cell_coefficients, new_scratch
+
+# the set's integer state sti (int64) and float state stf (float64), shared with the compiled
+# step (dem.system_step): one small array each instead of a dozen scalar arguments
+I_TOUCHED = 0       # rows of node_force written in the last step (touched[parity][:n])
+I_PARITY = 1        # which half of the double-buffered history / touched lists is current
+I_HAS_PAIRS = 2     # 1 once a pair list is built
+I_NODES_SET = 3     # 1 if set_nodes was called since the last step
+I_MOVING = 4        # 1 for a moving set (the net), 0 for a rigid wall
+I_CONTACTS = 5      # last step: sum of the terms' coefficients (separate contact patches)
+I_TERMS = 6         # last step: all non-zero contact terms
+I_SADDLES = 7       # last step: negative (saddle) terms
+I_REBUILDS = 8      # pair-list builds so far
+I_XREF = 9          # 1 if _x_ref holds the nodes of the last build (see rebuild)
+N_STI = 10
+F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
+F_SKIN = 4          # the skin the pair list was built with (m)
+F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
+N_STF = 6
 
 
 class _KernelData:
     """What the contact kernel needs besides the state, held in a plain object so that state
-    snapshots (DemSystem.save_state copies array attributes) skip it: the edge / vertex
-    coefficients (fixed with the connectivity) and the work arrays (nothing survives a call)."""
+    snapshots (DemSystem.save_state copies array attributes) skip it: the connectivity with
+    the edge / vertex coefficients, tc = [triangles | cell_coefficients] (n_tri, 12) int64,
+    fixed with the mesh, and the work arrays of new_scratch (only the stamp counter survives a
+    call, and stamps need only grow)."""
 
     def __init__(self, triangles, n_nodes):
-        self.coef = cell_coefficients(triangles, n_nodes)
-        self.arrays = new_scratch(n_nodes, triangles.shape[0])
+        self.tc = np.ascontiguousarray(np.hstack([triangles, cell_coefficients(triangles, n_nodes)]))
+        self.iw, self.fw = new_scratch(n_nodes, triangles.shape[0])
 
 
 def _as_nodes(a, n, what, name):
@@ -84,25 +103,30 @@ class TriangleSet:
         # inclusion-exclusion coefficients of the edges / vertices (see dem.triangle_contact)
         # and the kernel's work arrays
         self._kernel = _KernelData(t, x.shape[0])
-        self._x_ref = x.copy()
-        self._move_bound = np.inf      # summed max_move hints since the pair-list build (m)
         self.v = np.zeros_like(x) if velocities is None else \
             _as_nodes(velocities, x.shape[0], "velocities", name).copy()
-        self.moving = bool(moving)
         self.skin = skin
-        self.node_force = np.zeros_like(x)
-        # last step: physical contacts (the sum of the terms' coefficients, i.e. separate
-        # contact patches: 1 per sphere on a flat or gently folded surface), all contact terms,
-        # and the saddle (negative-coefficient) terms among them (see dem.triangle_contact)
-        self.n_contacts = 0
-        self.n_terms = 0
-        self.n_saddles = 0
-        self.n_rebuilds = 0
-        # cumulative energy counters, updated inside the contact kernel: normal-dashpot and
-        # friction dissipation, elastic energy now, work done on the nodes (J)
-        self._acc = np.zeros(4)
-        self._pairs = None
+        # node_force (N, the forces ON the nodes in the last step) and _x_ref (m, the nodes
+        # when the pair list was built) are the two halves of one block (views, see _bind)
+        self._nodal = np.zeros((2,) + x.shape)
+        self._nodal[1] = x
+        # small state arrays (indices I_* / F_* above): counters of the last step (physical
+        # contacts, i.e. the sum of the terms' coefficients: 1 per sphere on a flat or gently
+        # folded surface; all terms; saddle terms, see dem.triangle_contact), pair-list
+        # builds, and the cumulative energy counters the kernel updates (J)
+        self._sti = np.zeros(N_STI, np.int64)
+        self._sti[I_MOVING] = bool(moving)
+        self._stf = np.zeros(N_STF)
+        self._stf[F_BOUND] = np.inf
+        self.par = np.zeros((0, 4))    # per rock [E*, G*, gamma, mu] (set_params)
+        self._bind()
         self.reset_contacts(0)
+
+    def _bind(self):
+        """(Re)derive the views into the state blocks (after building or restoring them)."""
+        self.node_force = self._nodal[0]
+        self._x_ref = self._nodal[1]
+        self._args = None
 
     # ---- state the coupling updates
     def set_nodes(self, x, v=None, max_move=None):
@@ -114,121 +138,149 @@ class TriangleSet:
         by the spheres, the pair list is kept without a pass over the nodes."""
         if x is not self.x:
             self.x = _as_nodes(x, self.x.shape[0], "node positions", self.name)
+            self._args = None
         if v is not None and v is not self.v:
             self.v = _as_nodes(v, self.x.shape[0], "node velocities", self.name)
-        self._nodes_set = True
+            self._args = None
+        stf = self._stf
+        self._sti[I_NODES_SET] = 1
         if max_move is None or not (max_move >= 0.0):
-            self._move_bound = np.inf
+            stf[F_BOUND] = np.inf
         else:
-            self._move_bound += max_move
+            stf[F_BOUND] += max_move
 
     @property
     def n_nodes(self):
         return self.x.shape[0]
 
+    @property
+    def moving(self):
+        """False for a rigid wall (nodes not expected to change)."""
+        return bool(self._sti[I_MOVING])
+
+    @property
+    def n_contacts(self):
+        """Last step: separate contact patches (the sum of the terms' coefficients)."""
+        return int(self._sti[I_CONTACTS])
+
+    @property
+    def n_terms(self):
+        """Last step: all contact terms with a non-zero coefficient."""
+        return int(self._sti[I_TERMS])
+
+    @property
+    def n_saddles(self):
+        """Last step: the saddle (negative-coefficient) terms among them."""
+        return int(self._sti[I_SADDLES])
+
+    @property
+    def n_rebuilds(self):
+        """Pair-list builds so far."""
+        return int(self._sti[I_REBUILDS])
+
+    @property
+    def pairs(self):
+        """The Verlet pair list (pair_off (n_spheres+1,), pair_tri): the triangles of sphere s
+        are pair_tri[pair_off[s]:pair_off[s+1]] (empty before the first step)."""
+        return self._pairbuf[:self._ns + 1], self._pairbuf[self._ns + 1:]
+
+    def set_params(self, par):
+        """[E*, G*, gamma, mu] of every rock against this set, (n_rocks, 4)."""
+        self.par = np.array(par, dtype=np.float64, order="C")     # own copy: fixed type
+        self._args = None
+
     def reset_contacts(self, n_spheres):
         """Drop the pair list and the contact history (after spheres were added)."""
-        self._pairs = None
         self._ns = n_spheres
-        z = np.zeros(n_spheres + 1, dtype=np.int64)
-        self._h = (z, np.zeros((0, 5), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
-        self._nh = (z.copy(), np.zeros((0, 5), np.int64), np.zeros((0, 3)), np.zeros((0, 4)))
-        self._touched = np.zeros(0, np.int64)
-        self._touched_new = np.zeros(0, np.int64)
-        self._n_touched = 0
-        self._nodes_set = True
+        self._sti[I_HAS_PAIRS] = 0
+        self._sti[I_TOUCHED] = 0
+        self._sti[I_PARITY] = 0
+        self._sti[I_NODES_SET] = 1
+        self._pairbuf = np.zeros(n_spheres + 1, np.int64)
+        self._s_ref = np.zeros((n_spheres, 3))
+        # contact history, double-buffered (row I_PARITY: last step's, the other: this
+        # step's): per sphere offsets, keys (kind, a, b, tri, coefficient), and the floats
+        # [normal (3), tangential spring (3), its stored energy]; node rows touched
+        self._hoff = np.zeros((2, n_spheres + 1), np.int64)
+        self._hkey = np.zeros((2, 0, 5), np.int64)
+        self._hf = np.zeros((2, 0, 7))
+        self._touch = np.zeros((2, 0), np.int64)
         self.node_force[:] = 0.0
+        self._args = None
 
-    def _rebuild(self, sph_x, sph_r, skin):
-        self.n_rebuilds += 1
+    def rebuild(self, sph_x, sph_r, skin):
+        """Build the Verlet pair list for spheres at sph_x (m), radii sph_r (m), skin (m), and
+        grow the history buffers to what it can need (called by DemSystem.step)."""
+        self._sti[I_REBUILDS] += 1
         off, tri = build_sphere_triangle_pairs(sph_x, sph_r, self.x, self.triangles, skin,
                                                self._x0, self._edge0, self._nt_off,
-                                               self._nt_tri, self._stamp, self.n_rebuilds)
-        self._pairs = (off, tri)
-        np.copyto(self._x_ref, self.x)
-        self._move_bound = 0.0
+                                               self._nt_tri, self._stamp, self._sti[I_REBUILDS])
+        self._pairbuf = np.concatenate([off, tri])
+        # the nodes at the build are needed only by a validity check without a move bound:
+        # a caller that gave one with the last nodes is expected to go on doing so, and a
+        # later step without one rebuilds instead (the copy is 24 us on a 10k-node net)
+        if self._stf[F_BOUND] == np.inf:
+            np.copyto(self._x_ref, self.x)
+            self._sti[I_XREF] = 1
+        else:
+            self._sti[I_XREF] = 0
+        self._stf[F_BOUND] = 0.0
+        self._stf[F_SKIN] = skin
         self._s_ref = sph_x.copy()
-        self._skin_used = skin
+        self._sti[I_HAS_PAIRS] = 1
         # contact terms (features with a non-zero coefficient, dem.triangle_contact): at most
         # one per touching face and per edge and vertex owned by it (7 per pair); their node
         # entries: at most 3 per face, 2 per edge, 1 per vertex term (12 per pair <= 3 cap)
         cap = 7 * max(tri.shape[0], 4)
-        ho, hk, hn, hx = self._h
-        if hk.shape[0] < cap:
-            # grow both history buffers (keep the old contacts' content)
-            def grow(h):
-                o, k, n, x = h
-                k2 = np.zeros((cap, 5), np.int64); k2[:k.shape[0]] = k
-                n2 = np.zeros((cap, 3)); n2[:n.shape[0]] = n
-                x2 = np.zeros((cap, 4)); x2[:x.shape[0]] = x
-                return o, k2, n2, x2
-            self._h = grow(self._h)
-            self._nh = grow(self._nh)
-        if self._touched_new.shape[0] < 3 * cap:
-            t2 = np.zeros(3 * cap, np.int64)
-            t2[:self._n_touched] = self._touched[:self._n_touched]
-            self._touched = t2
-            self._touched_new = np.zeros(3 * cap, np.int64)
+        if self._hkey.shape[1] < cap:
+            # grow both history halves (keep the old contacts' content)
+            k2 = np.zeros((2, cap, 5), np.int64)
+            k2[:, :self._hkey.shape[1]] = self._hkey
+            f2 = np.zeros((2, cap, 7))
+            f2[:, :self._hf.shape[1]] = self._hf
+            self._hkey, self._hf = k2, f2
+        if self._touch.shape[1] < 3 * cap:
+            t2 = np.zeros((2, 3 * cap), np.int64)
+            t2[:, :self._touch.shape[1]] = self._touch
+            self._touch = t2
+        self._args = None
 
-    def compute(self, dt, sph_x, sph_r, sph_rock, pos, vel, omega, mass, par, force, torque,
-                skin):
-        """One contact pass (called by DemSystem.step); returns the largest approach speed of
-        contacts that began (m/s)."""
-        if self._pairs is None:
-            self._rebuild(sph_x, sph_r, skin)
-        else:
-            # pair list valid while sphere + node displacement since the build < skin; a
-            # node-move bound from the caller spares the pass over the nodes
-            check = self.moving or self._nodes_set
-            if check and self._move_bound < np.inf:
-                if not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref,
-                                       self._skin_used - self._move_bound, False):
-                    self._rebuild(sph_x, sph_r, skin)
-            elif not pair_list_valid(sph_x, self._s_ref, self.x, self._x_ref, self._skin_used,
-                                     check):
-                self._rebuild(sph_x, sph_r, skin)
-        self._nodes_set = False
-        off, tri = self._pairs
-        ho, hk, hn, hx = self._h
-        no, nk, nn, nx = self._nh
-        acc = self._acc
-        nc, nt, rate, overflow, nneg, net = triangle_contacts(
-            dt, self.x, self.v, self.triangles, self._kernel.coef, off, tri, sph_x,
-            sph_r, sph_rock, pos, vel, omega, mass, par, force, torque, self.node_force,
-            self._touched, self._n_touched, ho, hk, hn, hx, no, nk, nn, nx, self._touched_new,
-            acc, *self._kernel.arrays)
-        if overflow:
-            raise RuntimeError(f"{self.name}: more than {MAXC} touching features for one sphere "
-                               "(or a contact buffer overflowed); the mesh is much finer than "
-                               "the spheres")
-        self._h, self._nh = self._nh, self._h
-        self._touched, self._touched_new = self._touched_new, self._touched
-        self._n_touched = nt
-        self.n_contacts = net
-        self.n_terms = nc
-        self.n_saddles = nneg
-        return rate
+    def kernel_args(self):
+        """The arrays of this set the compiled step (dem.system_step) takes, as one tuple
+        (kept until one of them is replaced)."""
+        if self._args is None:
+            k = self._kernel
+            self._args = (self.x, self.v, k.tc, self._pairbuf, self._nodal, self._hoff,
+                          self._hkey, self._hf, self._touch, k.iw, k.fw, self.par, self._sti,
+                          self._stf, self._s_ref)
+        return self._args
+
+    def overflow_error(self):
+        from .triangle_contact import MAXC
+        return RuntimeError(f"{self.name}: more than {MAXC} touching features for one sphere "
+                            "(or a contact buffer overflowed); the mesh is much finer than "
+                            "the spheres")
 
     @property
     def dissipated_normal(self):
         """Energy dissipated by the normal dashpots of this set's contacts so far (J)."""
-        return float(self._acc[0])
+        return float(self._stf[F_ACC])
 
     @property
     def dissipated_friction(self):
         """Energy dissipated by Coulomb slip on this set so far (J)."""
-        return float(self._acc[1])
+        return float(self._stf[F_ACC + 1])
 
     @property
     def elastic_energy(self):
         """Energy stored in this set's contact springs after the last step (J)."""
-        return float(self._acc[2])
+        return float(self._stf[F_ACC + 2])
 
     @property
     def work_on_nodes(self):
         """Work done by the contact forces on the nodes so far, sum node_force . v dt (J)."""
-        return float(self._acc[3])
+        return float(self._stf[F_ACC + 3])
 
     def touched_nodes(self):
         """Ids of the nodes that received a contact force in the last step (may repeat)."""
-        return self._touched[:self._n_touched].copy()
+        return self._touch[self._sti[I_PARITY], :self._sti[I_TOUCHED]].copy()

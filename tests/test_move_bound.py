@@ -52,6 +52,32 @@ def test_honest_bounds_give_bit_identical_results():
     assert np.array_equal(s0.pos, s1.pos) and np.array_equal(s0.vel, s1.vel)
 
 
+def test_a_step_without_bound_after_bounded_rebuilds_checks_afresh():
+    """A pair list built under a move bound keeps no copy of the nodes; the first step
+    without a bound must then rebuild.  Here the surface moves 0.5 m away (bounded steps, a
+    rebuild with no pairs) and comes back unbounded to where it was at the first build: a
+    check against that first build's nodes would see no motion and miss the contact."""
+    nodes, groups = rectangle_groups((1.0, 1.0), (10, 10), origin=(-0.5, 0.0, -0.5))
+    s = DemSystem(gravity=(0, 0, 0))
+    s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.01, 0.099, 0.02))
+    x = nodes.copy()
+    s.add_triangle_set(x, groups["net"][1], NET)
+    s.set_triangle_nodes(x)
+    s.step(1e-5)                                      # first build, unbounded: contact
+    assert s.triangle_sets[0].n_contacts == 1
+    for k in range(5):                                # away, bounded: rebuilt, no pairs
+        x[:, 1] -= 0.1
+        s.set_triangle_nodes(x, max_move=0.1)
+        s.step(1e-5)
+    assert s.triangle_sets[0].n_contacts == 0 and s.triangle_sets[0].pairs[1].size == 0
+    builds = s.triangle_sets[0].n_rebuilds
+    x[:] = nodes                                      # back, no bound
+    s.set_triangle_nodes(x)
+    s.step(1e-5)
+    assert s.triangle_sets[0].n_rebuilds == builds + 1
+    assert s.triangle_sets[0].n_contacts == 1 and s.rock_force(0)[0][1] > 0.0
+
+
 def test_structure_reports_its_largest_node_step():
     X, cells, edge = rectangle(6, 6, 1.0, 1.0)
     s = Structure(X, MPI.COMM_WORLD)
