@@ -59,6 +59,7 @@ class _Plan:
 
     def __init__(self, s, after_rebuild=None):
         self.set_args = [ts.kernel_args() for ts in s.triangle_sets]
+        self.generation = TriangleSet.generation
         self.rate = np.zeros(1)
         sets = tuple(self.set_args) if self.set_args else (_null_set(),)
         self.args = (s._rb, s.quat, s.rotm, s.mass, s.gravity, s._sb, s.sph_r, s.sph_rock,
@@ -82,13 +83,6 @@ class _Plan:
             self.fn = entry_point(self.args)
             self.resolved = True
         return st
-
-    def current(self, triangle_sets):
-        """False if a triangle set replaced one of its arrays since."""
-        for ts, a in zip(triangle_sets, self.set_args):
-            if ts._args is not a:
-                return False
-        return True
 
 
 def _vec3(v, what):
@@ -290,7 +284,7 @@ class DemSystem:
         (for several rocks) the second half kick; returns the largest approach speed of the
         contacts that began (m/s)."""
         plan = self._plan
-        if plan is None or not plan.current(self.triangle_sets):
+        if plan is None or plan.generation != TriangleSet.generation:
             plan = self._plan = _Plan(self)
         st = plan.call(dt, drift, kick_after, -1)
         while st >= 0:

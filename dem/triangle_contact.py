@@ -353,14 +353,15 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         if m < 0:
             overflow = True
             m = MAXC
-        for x in range(m):          # clear the per-node slots for the next sphere
-            if ck[x, 0] == VERTEX:
-                vslot[ck[x, 1]] = -1
-            elif ck[x, 0] == EDGE:
-                ehead[ck[x, 1]] = -1
-        # ---- geometry of the features with a non-zero net coefficient (compacted)
+        # ---- geometry of the features with a non-zero net coefficient (compacted); the
+        # same pass clears the per-node slots for the next sphere
         nk = 0
         for x in range(m):
+            kx = ck[x, 0]
+            if kx == VERTEX:
+                vslot[ck[x, 1]] = -1
+            elif kx == EDGE:
+                ehead[ck[x, 1]] = -1
             if cc[x] == 0:
                 continue
             Px, Py, Pz = _at_feature(cnd, cw, x, X)

@@ -122,11 +122,20 @@ class TriangleSet:
         self._bind()
         self.reset_contacts(0)
 
+    # counts every replacement of a kernel array in any set, so a caller holding argument
+    # tuples (DemSystem's plan) checks one number per step instead of every set
+    generation = 0
+
+    def _replaced(self):
+        """One of the arrays of kernel_args was replaced: drop the cached tuple."""
+        self._args = None
+        TriangleSet.generation += 1
+
     def _bind(self):
         """(Re)derive the views into the state blocks (after building or restoring them)."""
         self.node_force = self._nodal[0]
         self._x_ref = self._nodal[1]
-        self._args = None
+        self._replaced()
 
     # ---- state the coupling updates
     def set_nodes(self, x, v=None, max_move=None):
@@ -138,10 +147,10 @@ class TriangleSet:
         by the spheres, the pair list is kept without a pass over the nodes."""
         if x is not self.x:
             self.x = _as_nodes(x, self.x.shape[0], "node positions", self.name)
-            self._args = None
+            self._replaced()
         if v is not None and v is not self.v:
             self.v = _as_nodes(v, self.x.shape[0], "node velocities", self.name)
-            self._args = None
+            self._replaced()
         stf = self._stf
         self._sti[I_NODES_SET] = 1
         if max_move is None or not (max_move >= 0.0):
@@ -187,7 +196,7 @@ class TriangleSet:
     def set_params(self, par):
         """[E*, G*, gamma, mu] of every rock against this set, (n_rocks, 4)."""
         self.par = np.array(par, dtype=np.float64, order="C")     # own copy: fixed type
-        self._args = None
+        self._replaced()
 
     def reset_contacts(self, n_spheres):
         """Drop the pair list and the contact history (after spheres were added)."""
@@ -206,7 +215,7 @@ class TriangleSet:
         self._hf = np.zeros((2, 0, 7))
         self._touch = np.zeros((2, 0), np.int64)
         self.node_force[:] = 0.0
-        self._args = None
+        self._replaced()
 
     def rebuild(self, sph_x, sph_r, skin):
         """Build the Verlet pair list for spheres at sph_x (m), radii sph_r (m), skin (m), and
@@ -243,7 +252,7 @@ class TriangleSet:
             t2 = np.zeros((2, 3 * cap), np.int64)
             t2[:, :self._touch.shape[1]] = self._touch
             self._touch = t2
-        self._args = None
+        self._replaced()
 
     def kernel_args(self):
         """The arrays of this set the compiled step (dem.system_step) takes, as one tuple
