@@ -90,13 +90,13 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
         ns = sph_x.shape[0]
         p = sti[I_PARITY]
         q = 1 - p
-        iscr, nscr, tstamp = scratch_views(iw, X.shape[0])
+        iscr, nscr, tstamp, fentry = scratch_views(iw, X.shape[0], tc.shape[0])
         nc, nt, r, overflow, nneg, net = triangle_contacts(
             dt, X, V, tc, pairs[:ns + 1], pairs[ns + 1:], sph_x, sph_r,
             sph_rock, pos, vel, omega, mass, par, force, torque, nodal[0], touch[p],
             sti[I_TOUCHED], hoff[p], hkey[p], hf[p, :, 0:3], hf[p, :, 3:7], hoff[q], hkey[q],
             hf[q, :, 0:3], hf[q, :, 3:7], touch[q], stf[F_ACC:F_ACC + 4], iscr, fw, nscr,
-            tstamp)
+            tstamp, fentry)
         if overflow:
             return -3 - k
         sti[I_PARITY] = q

@@ -68,7 +68,10 @@ moments about any point balance to round-off.  Contact velocity of the surface: 
 The law is dem.hertz_mindlin with R* = r (flat wall), m* = rock mass, E*, G*, gamma, mu per rock
 from the set's material.  Cost: per touching triangle one closest-feature evaluation plus the
 interior edges (about 1.5) and vertices (about 0.5) it owns whose neighbours touch too, each
-merged into the feature list in O(1) (per-node slots).
+merged into the feature list in O(1) (per-node slots).  An edge needs no evaluation when the
+closest point of one of its two faces lies on it (then that point is the edge's closest point
+as well): on flat and convex parts that is every edge (measured: all 288 edge terms per step of
+benchmarks/dem_step.py's impact); only edges such as a concave fold's saddle are evaluated.
 """
 import math
 
@@ -86,18 +89,21 @@ def new_scratch(n_nodes, n_tri):
     """Work arrays of triangle_contacts, allocated once per triangle set and reused, as two
     blocks (see scratch_views): iw int64 = [iscr (MAXC, 12) | nscr (n_nodes, 2) filled with -1
     (the kernel leaves it at -1 again) | tstamp (n_tri + 1,) stamps (the last entry: the
-    counter; stamps only grow, so they never need clearing)], fw float64 (MAXC, 21)."""
-    iw = np.zeros(MAXC * 12 + 2 * n_nodes + n_tri + 1, np.int64)
+    counter; stamps only grow, so they never need clearing) | fentry (n_tri,) the entry of
+    each touching face's term (valid where stamped)], fw float64 (MAXC, 21)."""
+    iw = np.zeros(MAXC * 12 + 2 * n_nodes + 2 * n_tri + 1, np.int64)
     iw[MAXC * 12:MAXC * 12 + 2 * n_nodes] = -1
     return iw, np.zeros((MAXC, 21))
 
 
 @numba.njit(cache=True)
-def scratch_views(iw, n_nodes):
-    """(iscr (MAXC, 12), nscr (n_nodes, 2), tstamp (n_tri + 1,)) views of the block iw."""
+def scratch_views(iw, n_nodes, n_tri):
+    """(iscr (MAXC, 12), nscr (n_nodes, 2), tstamp (n_tri + 1,), fentry (n_tri,)) views of
+    the block iw."""
     a = MAXC * 12
     b = a + 2 * n_nodes
-    return iw[:a].reshape((MAXC, 12)), iw[a:b].reshape((n_nodes, 2)), iw[b:]
+    c = b + n_tri + 1
+    return iw[:a].reshape((MAXC, 12)), iw[a:b].reshape((n_nodes, 2)), iw[b:c], iw[c:]
 
 
 def cell_coefficients(tris, n_nodes):
@@ -166,6 +172,21 @@ def _gap(p, a, b, c):
 
 
 @numba.njit(cache=True)
+def _on_edge(ck, x, i, j):
+    """x if the feature of entry x is the segment (i, j) or one of its ends, else -1."""
+    kind = ck[x, 0]
+    if kind == EDGE:
+        a = ck[x, 1]
+        b = ck[x, 2]
+        if (a == i and b == j) or (a == j and b == i):
+            return x
+    elif kind == VERTEX:
+        if ck[x, 1] == i or ck[x, 1] == j:
+            return x
+    return -1
+
+
+@numba.njit(cache=True)
 def _share_node(tris, t, u):
     for i in range(3):
         for j in range(3):
@@ -178,21 +199,22 @@ def _share_node(tris, t, u):
 def _add(m, ck, cnd, cw, cc, enext, vslot, ehead, kind, a, b, t, i0, i1, i2, w0, w1, w2, coef):
     """Add coefficient coef to feature (kind, a, b) (faces: tri t), merging an equal edge /
     vertex key already listed (found in O(1): vslot[a] is the entry of vertex a, ehead[a] the
-    chain of edge entries (a, .)).  Returns the new entry count (-1: MAXC reached)."""
+    chain of edge entries (a, .)).  Returns (the new entry count (-1: MAXC reached), the
+    entry the coefficient went to)."""
     if kind == VERTEX:
         y = vslot[a]
         if y >= 0:
             cc[y] += coef
-            return m
+            return m, y
     elif kind == EDGE:
         y = ehead[a]
         while y >= 0:
             if ck[y, 2] == b:
                 cc[y] += coef
-                return m
+                return m, y
             y = enext[y]
     if m == MAXC:
-        return -1
+        return -1, -1
     if kind == VERTEX:
         vslot[a] = m
     elif kind == EDGE:
@@ -209,14 +231,15 @@ def _add(m, ck, cnd, cw, cc, enext, vslot, ehead, kind, a, b, t, i0, i1, i2, w0,
     cw[m, 1] = w1
     cw[m, 2] = w2
     cc[m] = coef
-    return m + 1
+    return m + 1, m
 
 
 @numba.njit(cache=True)
 def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                       sph_rock, pos, vel, omega, mass, par, force, torque, node_force,
                       touched, n_touched, h_off, h_key, h_n, h_xi,
-                      nh_off, nh_key, nh_n, nh_xi, touched_new, acc, iscr, fscr, nscr, tstamp):
+                      nh_off, nh_key, nh_n, nh_xi, touched_new, acc, iscr, fscr, nscr, tstamp,
+                      fentry):
     """Contact forces of all spheres on one triangle set for one step.
 
     X, V (n_nodes,3): node positions (m) and velocities (m/s); tc (n_tri,12): the triangles'
@@ -230,7 +253,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     non-zero coefficient); keys (kind, a, b, tri, coefficient).
     acc (4,): += normal-dashpot dissipation, += friction dissipation (J), = elastic energy (J),
     += work done on the nodes by the contact forces, sum f_i . v_i dt (J).
-    iscr, fscr, nscr, tstamp: the work arrays of new_scratch (reused between calls).
+    iscr, fscr, nscr, tstamp, fentry: the work arrays of new_scratch (reused between calls).
     Returns (n_terms, n_touched_new, max approach speed of new positive contacts (m/s),
     overflow, n_saddles, n_net): n_terms counts all non-zero terms, n_saddles the negative
     ones, n_net the sum of the coefficients (the number of separate contact patches: one per
@@ -302,41 +325,54 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             tstamp[t] = stamp
             # the face term, filed under the feature its closest point lies on
             if kind == FACE:
-                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, FACE, -1, -1, t,
+                m, fx = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, FACE, -1, -1, t,
                          n0, n1, n2, w0, w1, w2, 1)
             elif kind == EDGE:
                 wa = w0 if a == n0 else (w1 if a == n1 else w2)
                 wb = w0 if b == n0 else (w1 if b == n1 else w2)
-                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, a, b, t,
-                         a, b, -1, wa, wb, 0.0, 1)
+                m, fx = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, a, b, t,
+                             a, b, -1, wa, wb, 0.0, 1)
             else:
-                m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, a, -1, t,
-                         a, -1, -1, 1.0, 0.0, 0.0, 1)
+                m, fx = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, a, -1, t,
+                             a, -1, -1, 1.0, 0.0, 0.0, 1)
             if m < 0:
                 break
+            fentry[t] = fx
             # the edges and vertices this triangle owns (interior ones: coefficient != 0)
             for k in range(3):
                 ce = tc[t, 3 + k]
                 u = tc[t, 9 + k]
                 if ce != 0 and (u < 0 or tstamp[u] == stamp):
-                    ke, ea, eb, te = _edge(px, py, pz, X, tc[t, k], tc[t, (k + 1) % 3])
-                    if ke == EDGE:
-                        qx = (1.0 - te) * X[ea, 0] + te * X[eb, 0]
-                        qy = (1.0 - te) * X[ea, 1] + te * X[eb, 1]
-                        qz = (1.0 - te) * X[ea, 2] + te * X[eb, 2]
+                    i = tc[t, k]
+                    j = tc[t, (k + 1) % 3]
+                    # if the closest point of this face or of the neighbour across the edge
+                    # lies on the edge (or an end of it), it is the edge's closest point too:
+                    # the same feature, its entry known, nothing to evaluate (the usual case:
+                    # a face turned away from the centre has its closest point on this edge)
+                    y = _on_edge(ck, fx, i, j)
+                    if y < 0 and u >= 0:
+                        y = _on_edge(ck, fentry[u], i, j)
+                    if y >= 0:
+                        cc[y] += ce
                     else:
-                        qx = X[ea, 0]
-                        qy = X[ea, 1]
-                        qz = X[ea, 2]
-                    if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < r2:
+                        ke, ea, eb, te = _edge(px, py, pz, X, i, j)
                         if ke == EDGE:
-                            m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, ea, eb,
-                                     t, ea, eb, -1, 1.0 - te, te, 0.0, ce)
+                            qx = (1.0 - te) * X[ea, 0] + te * X[eb, 0]
+                            qy = (1.0 - te) * X[ea, 1] + te * X[eb, 1]
+                            qz = (1.0 - te) * X[ea, 2] + te * X[eb, 2]
                         else:
-                            m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, ea,
-                                     -1, t, ea, -1, -1, 1.0, 0.0, 0.0, ce)
-                        if m < 0:
-                            break
+                            qx = X[ea, 0]
+                            qy = X[ea, 1]
+                            qz = X[ea, 2]
+                        if (px - qx) ** 2 + (py - qy) ** 2 + (pz - qz) ** 2 < r2:
+                            if ke == EDGE:
+                                m, _ = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, EDGE, ea,
+                                            eb, t, ea, eb, -1, 1.0 - te, te, 0.0, ce)
+                            else:
+                                m, _ = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX,
+                                            ea, -1, t, ea, -1, -1, 1.0, 0.0, 0.0, ce)
+                            if m < 0:
+                                break
                 cv = tc[t, 6 + k]
                 u = tc[t, 9 + k]
                 u2 = tc[t, 9 + (k + 2) % 3]
@@ -344,8 +380,8 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                         (u2 < 0 or tstamp[u2] == stamp):
                     v = tc[t, k]
                     if (px - X[v, 0]) ** 2 + (py - X[v, 1]) ** 2 + (pz - X[v, 2]) ** 2 < r2:
-                        m = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, v, -1,
-                                 t, v, -1, -1, 1.0, 0.0, 0.0, cv)
+                        m, _ = _add(m, ck, cnd, cw, cc, enext, vslot, ehead, VERTEX, v, -1,
+                                    t, v, -1, -1, 1.0, 0.0, 0.0, cv)
                         if m < 0:
                             break
             if m < 0:
