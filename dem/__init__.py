@@ -16,6 +16,8 @@ Modules (one concept each):
   walls            infinite planes; rigid triangle walls are static TriangleSets
   sphere_contact   sphere-sphere contacts between different rocks
   time_step        recommended dt (Hertz contact duration, Rayleigh) and its reasons
+  system_step      the whole DEM step (kicks, drift, planes, every triangle set) in one
+                   compiled call; the rock-state block layout
   system           DemSystem: the state and step(dt); the API the coupling calls
 
 Typical use (coupling)::

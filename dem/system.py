@@ -6,8 +6,9 @@ Coupling protocol (staggered, one DEM step per call; t_n -> t_{n+1}):
     system.step(dt)                        # rocks to t_{n+1}; contact forces at t_{n+1}
     f = system.triangle_node_forces()      # (n_nodes, 3) N, force ON the nodes at t_{n+1}
 
-Inside `step` (one compiled call, dem.system_step): half kick of the rocks with the forces of the previous step, drift to t_{n+1},
-contact forces against the triangles at the positions just set, second half kick.  So the
+Inside `step` (one compiled call, dem.system_step): half kick of the rocks with the forces of
+the previous step, drift to t_{n+1}, contact forces against the triangles at the positions just
+set, second half kick.  So the
 structure advanced with the DEM forces of t_n gives the nodes of t_{n+1}, which give the DEM
 forces of t_{n+1}: a consistent central-difference staggering with no extra lag.
 Signs: the rock receives +F at the contact point, node i receives -w_i F (w_i barycentric).
@@ -76,12 +77,17 @@ class _Plan:
         else:
             self.fn = dem_step     # the dispatcher until it has compiled for these types
             self.resolved = False
+        self.calls = 0
 
     def call(self, dt, drift, kick_after, first):
         st = self.fn(dt, drift, kick_after, first, *self.args)
         if not self.resolved:
-            self.fn = entry_point(self.args)
-            self.resolved = True
+            # resolved at the second call: a plan used once (a caller passing new node arrays
+            # every step) does not pay for the look-up
+            self.calls += 1
+            if self.calls == 2:
+                self.fn = entry_point(self.args)
+                self.resolved = True
         return st
 
 

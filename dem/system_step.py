@@ -24,7 +24,7 @@ from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
 from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
-                           I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS, I_TOUCHED, I_XREF)
+                           I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS, I_TOUCHED)
 from .walls import plane_contacts
 
 R_POS, R_VEL, R_ANGMOM, R_OMEGA, R_FORCE, R_TORQUE, R_INERTIA = range(7)
@@ -80,8 +80,6 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
             bound = stf[F_BOUND]
             if check and bound < math.inf:
                 ok = pair_list_valid(sph_x, s_ref, X, x_ref, stf[F_SKIN] - bound, False)
-            elif check and sti[I_XREF] == 0:
-                ok = False          # built under a bound, no node reference to compare with
             else:
                 ok = pair_list_valid(sph_x, s_ref, X, x_ref, stf[F_SKIN], check)
             if not ok:

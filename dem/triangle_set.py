@@ -11,7 +11,7 @@ import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
 from .hertz_mindlin import ContactMaterial
-from .triangle_contact import cell_coefficients, new_scratch
+from .triangle_contact import MAXC, cell_coefficients, new_scratch
 
 # the set's integer state sti (int64) and float state stf (float64), shared with the compiled
 # step (dem.system_step): one small array each instead of a dozen scalar arguments
@@ -24,8 +24,7 @@ I_CONTACTS = 5      # last step: sum of the terms' coefficients (separate contac
 I_TERMS = 6         # last step: all non-zero contact terms
 I_SADDLES = 7       # last step: negative (saddle) terms
 I_REBUILDS = 8      # pair-list builds so far
-I_XREF = 9          # 1 if _x_ref holds the nodes of the last build (see rebuild)
-N_STI = 10
+N_STI = 9
 F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
 F_SKIN = 4          # the skin the pair list was built with (m)
 F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
@@ -44,6 +43,14 @@ class _KernelData:
         self.iw, self.fw = new_scratch(n_nodes, triangles.shape[0])
 
 
+def _state(i, doc, kind=int):
+    """A read-only property for entry i of the set's state: sti for kind int / bool, stf for
+    kind float."""
+    if kind is float:
+        return property(lambda self: float(self._stf[i]), doc=doc)
+    return property(lambda self: kind(self._sti[i]), doc=doc)
+
+
 def _as_nodes(a, n, what, name):
     a = np.asarray(a)
     if a.ndim != 2 or a.shape[1] != 3 or (n is not None and a.shape[0] != n):
@@ -60,7 +67,7 @@ class TriangleSet:
     nodes (n,3) m, triangles (m,3) int node ids, material ContactMaterial, velocities (n,3)
     m/s (default 0).  moving=False marks a rigid wall (nodes are not expected to change; if
     set_nodes is called anyway the pair list is still kept valid).  skin (m): Verlet skin of
-    the pair list (default: half the largest sphere radius, set by the DemSystem).
+    the pair list (default: 0.3 x the largest sphere radius, set by the DemSystem).
     The contact potential (dem.triangle_contact) treats a flat, slightly folded or curved
     surface as one contact continuously, with no angle threshold (a threshold switches
     contacts on and off at finite overlap and so creates energy on a deforming mesh).
@@ -162,30 +169,12 @@ class TriangleSet:
     def n_nodes(self):
         return self.x.shape[0]
 
-    @property
-    def moving(self):
-        """False for a rigid wall (nodes not expected to change)."""
-        return bool(self._sti[I_MOVING])
-
-    @property
-    def n_contacts(self):
-        """Last step: separate contact patches (the sum of the terms' coefficients)."""
-        return int(self._sti[I_CONTACTS])
-
-    @property
-    def n_terms(self):
-        """Last step: all contact terms with a non-zero coefficient."""
-        return int(self._sti[I_TERMS])
-
-    @property
-    def n_saddles(self):
-        """Last step: the saddle (negative-coefficient) terms among them."""
-        return int(self._sti[I_SADDLES])
-
-    @property
-    def n_rebuilds(self):
-        """Pair-list builds so far."""
-        return int(self._sti[I_REBUILDS])
+    moving = _state(I_MOVING, "False for a rigid wall (nodes not expected to change).", bool)
+    n_contacts = _state(I_CONTACTS, "Last step: separate contact patches (the sum of the "
+                        "terms' coefficients).")
+    n_terms = _state(I_TERMS, "Last step: all contact terms with a non-zero coefficient.")
+    n_saddles = _state(I_SADDLES, "Last step: the saddle (negative-coefficient) terms.")
+    n_rebuilds = _state(I_REBUILDS, "Pair-list builds so far.")
 
     @property
     def pairs(self):
@@ -225,14 +214,7 @@ class TriangleSet:
                                                self._x0, self._edge0, self._nt_off,
                                                self._nt_tri, self._stamp, self._sti[I_REBUILDS])
         self._pairbuf = np.concatenate([off, tri])
-        # the nodes at the build are needed only by a validity check without a move bound:
-        # a caller that gave one with the last nodes is expected to go on doing so, and a
-        # later step without one rebuilds instead (the copy is 24 us on a 10k-node net)
-        if self._stf[F_BOUND] == np.inf:
-            np.copyto(self._x_ref, self.x)
-            self._sti[I_XREF] = 1
-        else:
-            self._sti[I_XREF] = 0
+        np.copyto(self._x_ref, self.x)
         self._stf[F_BOUND] = 0.0
         self._stf[F_SKIN] = skin
         self._s_ref = sph_x.copy()
@@ -265,30 +247,19 @@ class TriangleSet:
         return self._args
 
     def overflow_error(self):
-        from .triangle_contact import MAXC
+        """The error for a contact pass that ran out of feature / buffer room."""
         return RuntimeError(f"{self.name}: more than {MAXC} touching features for one sphere "
                             "(or a contact buffer overflowed); the mesh is much finer than "
                             "the spheres")
 
-    @property
-    def dissipated_normal(self):
-        """Energy dissipated by the normal dashpots of this set's contacts so far (J)."""
-        return float(self._stf[F_ACC])
-
-    @property
-    def dissipated_friction(self):
-        """Energy dissipated by Coulomb slip on this set so far (J)."""
-        return float(self._stf[F_ACC + 1])
-
-    @property
-    def elastic_energy(self):
-        """Energy stored in this set's contact springs after the last step (J)."""
-        return float(self._stf[F_ACC + 2])
-
-    @property
-    def work_on_nodes(self):
-        """Work done by the contact forces on the nodes so far, sum node_force . v dt (J)."""
-        return float(self._stf[F_ACC + 3])
+    dissipated_normal = _state(F_ACC, "Energy dissipated by the normal dashpots of this "
+                               "set's contacts so far (J).", float)
+    dissipated_friction = _state(F_ACC + 1, "Energy dissipated by Coulomb slip on this set so "
+                                 "far (J).", float)
+    elastic_energy = _state(F_ACC + 2, "Energy stored in this set's contact springs after the "
+                            "last step (J).", float)
+    work_on_nodes = _state(F_ACC + 3, "Work done by the contact forces on the nodes so far, "
+                           "sum node_force . v dt (J).", float)
 
     def touched_nodes(self):
         """Ids of the nodes that received a contact force in the last step (may repeat)."""

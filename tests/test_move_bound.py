@@ -53,10 +53,10 @@ def test_honest_bounds_give_bit_identical_results():
 
 
 def test_a_step_without_bound_after_bounded_rebuilds_checks_afresh():
-    """A pair list built under a move bound keeps no copy of the nodes; the first step
-    without a bound must then rebuild.  Here the surface moves 0.5 m away (bounded steps, a
-    rebuild with no pairs) and comes back unbounded to where it was at the first build: a
-    check against that first build's nodes would see no motion and miss the contact."""
+    """The first step without a bound after bounded ones checks the nodes against the last
+    build's.  Here the surface moves 0.5 m away (bounded steps, a rebuild with no pairs) and
+    comes back unbounded to where it was at the first build: a check against that first
+    build's nodes would see no motion and miss the contact."""
     nodes, groups = rectangle_groups((1.0, 1.0), (10, 10), origin=(-0.5, 0.0, -0.5))
     s = DemSystem(gravity=(0, 0, 0))
     s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.01, 0.099, 0.02))
