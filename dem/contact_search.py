@@ -66,8 +66,9 @@ def _grid(sph_x, sph_r, pad):
 
 @numba.njit(cache=True)
 def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, nt_tri, stamp,
-                                stamp_value):
-    """All (sphere, triangle) pairs with distance < r + skin (m).
+                                stamp_value, extra):
+    """All (sphere, triangle) pairs with distance < r + skin (m), and which spheres are far:
+    no triangle within r + skin + extra (m).
 
     Only triangles touching a node near the spheres are examined, found through the node ->
     triangle adjacency nt_off/nt_tri, so the cost is one streaming pass over the nodes plus the
@@ -76,12 +77,16 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
     its diameter is at most edge0 + 2 max|X - X0| (edge0: longest edge in the reference
     configuration X0); so it has a node in the box grown by that bound.
     stamp (n_tri,) int64 scratch with values < stamp_value (marks visited triangles).
+    A far sphere may move skin + extra before the list misses a contact of it (see
+    pair_list_valid): with the rock's spin the fastest spheres are usually far from the
+    surface, so this defers the next build.  'Far' is decided on bounding boxes (a lower bound
+    of the distance), so a sphere is never taken for farther than it is.
 
-    Returns (pair_off (n_s+1,), pair_tri (n_pairs,)): the triangles of sphere s are
-    pair_tri[pair_off[s]:pair_off[s+1]], in increasing triangle order."""
+    Returns (pair_off (n_s+1,), pair_tri (n_pairs,), far (n_s,) 0/1): the triangles of sphere
+    s are pair_tri[pair_off[s]:pair_off[s+1]], in increasing triangle order."""
     ns = sph_x.shape[0]
     lo, h, n, cell_start, items, rmax = _grid(sph_x, sph_r, skin)
-    reach = rmax + skin
+    reach = rmax + skin + extra
     d0 = max_displacement2(X, X0)
     grow = reach + edge0 + 2.0 * math.sqrt(d0)
     glo = np.empty(3)
@@ -102,6 +107,7 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
         cs[q, 1] = sph_x[s, 1]
         cs[q, 2] = sph_x[s, 2]
         cs[q, 3] = sph_r[s] + skin
+    far = np.ones(ns, dtype=np.int64)          # in cell order until the end
     gx0 = lo[0] - reach
     gy0 = lo[1] - reach
     gz0 = lo[2] - reach
@@ -154,15 +160,24 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
                             py = cs[q, 1]
                             pz = cs[q, 2]
                             lim = cs[q, 3]
+                            lx = lim + extra
+                            if px < x0 - lx or px > x1 + lx or py < y0 - lx or \
+                                    py > y1 + lx or pz < z0 - lx or pz > z1 + lx:
+                                continue
+                            far[q] = 0
                             if px < x0 - lim or px > x1 + lim or py < y0 - lim or \
                                     py > y1 + lim or pz < z0 - lim or pz > z1 + lim:
                                 continue
-                            far = (lim + rho) * (1.0 + 1e-9)
-                            if (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2 > far * far:
+                            bs = (lim + rho) * (1.0 + 1e-9)
+                            if (px - cx) ** 2 + (py - cy) ** 2 + (pz - cz) ** 2 > bs * bs:
                                 continue
                             if point_triangle_distance2(px, py, pz, X, n0, n1, n2) < lim * lim:
                                 ps, pt, m = _push_pair(ps, pt, m, items[q], t)
-    return _csr_by_first(ps, pt, m, ns)
+    off, tri = _csr_by_first(ps, pt, m, ns)
+    far_s = np.empty(ns, dtype=np.int64)
+    for q in range(ns):
+        far_s[items[q]] = far[q]
+    return off, tri, far_s
 
 
 @numba.njit(cache=True)
@@ -234,11 +249,23 @@ def any_moved(X, Xref, lim2):
 
 
 @numba.njit(cache=True)
-def pair_list_valid(sph_x, sph_ref, X, Xref, skin, check_nodes):
-    """The Verlet test of a sphere-triangle pair list in one call: True while (largest sphere
-    displacement since the build) + (largest node displacement, if check_nodes) < skin (m)."""
-    rest = skin - math.sqrt(max_displacement2(sph_x, sph_ref))
-    if rest <= 0.0:
+def pair_list_valid(sph_x, sph_ref, far, X, Xref, skin, extra, bound, check_nodes):
+    """The Verlet test of a sphere-triangle pair list (build_sphere_triangle_pairs) in one
+    call: True while, for every sphere, its displacement since the build + the nodes'
+    displacement < its margin (m): skin, or skin + extra for a far sphere.  The nodes'
+    displacement is bound (m, a bound the caller knows) plus, if check_nodes, the largest
+    node displacement from Xref."""
+    near2 = 0.0
+    far2 = 0.0
+    for s in range(sph_x.shape[0]):
+        d = (sph_x[s, 0] - sph_ref[s, 0]) ** 2 + (sph_x[s, 1] - sph_ref[s, 1]) ** 2 + \
+            (sph_x[s, 2] - sph_ref[s, 2]) ** 2
+        if far[s] != 0:
+            far2 = d if d > far2 else far2
+        else:
+            near2 = d if d > near2 else near2
+    rest = min(skin - math.sqrt(near2), skin + extra - math.sqrt(far2)) - bound
+    if not (rest > 0.0):
         return False
     if check_nodes and any_moved(X, Xref, rest * rest):
         return False

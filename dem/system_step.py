@@ -23,7 +23,7 @@ import numpy as np
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
-from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
+from .triangle_set import (F_ACC, F_BOUND, F_EXTRA, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
                            I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS, I_TOUCHED)
 from .walls import plane_contacts
 
@@ -57,6 +57,7 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
     torque = rb[R_TORQUE]
     inertia = rb[R_INERTIA]
     sph_x = sb[S_X]
+    ns = sph_x.shape[0]
     k0 = first
     if first < 0:
         if drift:
@@ -78,19 +79,21 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
                 return k
             check = sti[I_MOVING] != 0 or sti[I_NODES_SET] != 0
             bound = stf[F_BOUND]
+            far = pairs[ns + 1:2 * ns + 1]
             if check and bound < math.inf:
-                ok = pair_list_valid(sph_x, s_ref, X, x_ref, stf[F_SKIN] - bound, False)
+                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], stf[F_EXTRA],
+                                     bound, False)
             else:
-                ok = pair_list_valid(sph_x, s_ref, X, x_ref, stf[F_SKIN], check)
+                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], stf[F_EXTRA],
+                                     0.0, check)
             if not ok:
                 return k
         sti[I_NODES_SET] = 0
-        ns = sph_x.shape[0]
         p = sti[I_PARITY]
         q = 1 - p
         iscr, nscr, tstamp, fentry = scratch_views(iw, X.shape[0], tc.shape[0])
         nc, nt, r, overflow, nneg, net = triangle_contacts(
-            dt, X, V, tc, pairs[:ns + 1], pairs[ns + 1:], sph_x, sph_r,
+            dt, X, V, tc, pairs[:ns + 1], pairs[2 * ns + 1:], sph_x, sph_r,
             sph_rock, pos, vel, omega, mass, par, force, torque, nodal[0], touch[p],
             sti[I_TOUCHED], hoff[p], hkey[p], hf[p, :, 0:3], hf[p, :, 3:7], hoff[q], hkey[q],
             hf[q, :, 0:3], hf[q, :, 3:7], touch[q], stf[F_ACC:F_ACC + 4], iscr, fw, nscr,

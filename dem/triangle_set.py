@@ -28,7 +28,8 @@ N_STI = 9
 F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
 F_SKIN = 4          # the skin the pair list was built with (m)
 F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
-N_STF = 6
+F_EXTRA = 6         # the far spheres' extra margin (m, see build_sphere_triangle_pairs)
+N_STF = 7
 
 
 class _KernelData:
@@ -179,8 +180,10 @@ class TriangleSet:
     @property
     def pairs(self):
         """The Verlet pair list (pair_off (n_spheres+1,), pair_tri): the triangles of sphere s
-        are pair_tri[pair_off[s]:pair_off[s+1]] (empty before the first step)."""
-        return self._pairbuf[:self._ns + 1], self._pairbuf[self._ns + 1:]
+        are pair_tri[pair_off[s]:pair_off[s+1]] (empty before the first step).  _pairbuf
+        holds [pair_off | far (n_spheres,) | pair_tri] (build_sphere_triangle_pairs)."""
+        ns = self._ns
+        return self._pairbuf[:ns + 1], self._pairbuf[2 * ns + 1:]
 
     def set_params(self, par):
         """[E*, G*, gamma, mu] of every rock against this set, (n_rocks, 4)."""
@@ -194,7 +197,7 @@ class TriangleSet:
         self._sti[I_TOUCHED] = 0
         self._sti[I_PARITY] = 0
         self._sti[I_NODES_SET] = 1
-        self._pairbuf = np.zeros(n_spheres + 1, np.int64)
+        self._pairbuf = np.zeros(2 * n_spheres + 1, np.int64)
         self._s_ref = np.zeros((n_spheres, 3))
         # contact history, double-buffered (row I_PARITY: last step's, the other: this
         # step's): per sphere offsets, keys (kind, a, b, tri, coefficient), and the floats
@@ -210,13 +213,15 @@ class TriangleSet:
         """Build the Verlet pair list for spheres at sph_x (m), radii sph_r (m), skin (m), and
         grow the history buffers to what it can need (called by DemSystem.step)."""
         self._sti[I_REBUILDS] += 1
-        off, tri = build_sphere_triangle_pairs(sph_x, sph_r, self.x, self.triangles, skin,
-                                               self._x0, self._edge0, self._nt_off,
-                                               self._nt_tri, self._stamp, self._sti[I_REBUILDS])
-        self._pairbuf = np.concatenate([off, tri])
+        # spheres with no triangle within r + 2 skin may move 2 skin before the next build
+        off, tri, far = build_sphere_triangle_pairs(
+            sph_x, sph_r, self.x, self.triangles, skin, self._x0, self._edge0, self._nt_off,
+            self._nt_tri, self._stamp, self._sti[I_REBUILDS], skin)
+        self._pairbuf = np.concatenate([off, far, tri])
         np.copyto(self._x_ref, self.x)
         self._stf[F_BOUND] = 0.0
         self._stf[F_SKIN] = skin
+        self._stf[F_EXTRA] = skin
         self._s_ref = sph_x.copy()
         self._sti[I_HAS_PAIRS] = 1
         # contact terms (features with a non-zero coefficient, dem.triangle_contact): at most

@@ -137,6 +137,34 @@ def test_verlet_pair_list_matches_rebuild_every_step():
     assert np.abs(Fa - Fb).max() <= 1e-12 * np.abs(Fb).max()
 
 
+def test_far_spheres_margin_keeps_every_contact():
+    """Spheres with no triangle within r + 2 skin at a build may move 2 skin before the next
+    (dem.contact_search.pair_list_valid).  A spinning dumbbell whose far sphere swings down
+    onto the surface while the near one lifts off must see exactly the contacts of a run that
+    rebuilds every step, with fewer builds than that run."""
+    nodes, tris = grid_mesh(n=14, h=0.1)
+    cl = Cluster.from_spheres([[0.0, 0.3, 0.0], [0.0, -0.3, 0.0]], [0.08, 0.08],
+                              density=2500.0, resolution=40)
+    runs = []
+    for skin in (None, 0.0):
+        s = DemSystem()
+        s.add_rock(cl, ROCK, position=(0.0, 0.379, 0.0), velocity=(1.0, -1.0, 0.0),
+                   angular_velocity=(0.0, 0.0, 60.0))
+        s.add_triangle_wall(nodes, tris, NET, name="surface")
+        if skin is not None:
+            s.triangle_sets[0].skin = skin
+        F = []
+        for k in range(2500):
+            s.step(2e-5)
+            F.append(np.concatenate(s.rock_force(0)))
+        runs.append((np.array(F), s.triangle_sets[0].n_rebuilds))
+    (Fa, na), (Fb, nb) = runs
+    hits = np.linalg.norm(Fb[:, :3] - cl.mass * np.array([0.0, -9.81, 0.0]), axis=1) > 1.0
+    assert hits[:100].any() and hits[-1500:].any()        # contact early and late
+    assert nb == 2501 and na < nb / 5
+    assert np.abs(Fa - Fb).max() <= 1e-12 * np.abs(Fb).max()
+
+
 def test_fold_contact_is_continuous_from_flat_to_sharp():
     # the contact potential (dem.triangle_contact): a concave fold gives two face contacts
     # minus the saddle term on the fold edge, so a shallow fold acts like a flat surface and a
