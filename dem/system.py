@@ -45,10 +45,12 @@ _SPHERE_VIEWS = (("sph_x", S_X), ("sph_body", S_BODY))
 def _null_set():
     """Arguments of dem_step standing for 'no triangle set' (n_sets = 0), typed like
     TriangleSet.kernel_args."""
+    ro = np.zeros((0, 3))
+    ro.flags.writeable = False
     f2 = np.zeros((0, 3))
     i2 = np.zeros((0, 3), np.int64)
     i1 = np.zeros(1, np.int64)
-    return (f2, f2, i2, i1, np.zeros((2, 0, 3)), np.zeros((2, 1), np.int64),
+    return (ro, ro, i2, i1, np.zeros((2, 0, 3)), np.zeros((2, 1), np.int64),
             np.zeros((2, 0, 5), np.int64), np.zeros((2, 0, 7)), np.zeros((2, 0), np.int64), i1,
             np.zeros((0, 21)), np.zeros((0, 4)), i1, np.zeros(1), f2)
 

@@ -246,7 +246,13 @@ class TriangleSet:
         (kept until one of them is replaced)."""
         if self._args is None:
             k = self._kernel
-            self._args = (self.x, self.v, k.tc, self._pairbuf, self._nodal, self._hoff,
+            # the node arrays as read-only views (the kernel only reads them): every set's tuple
+            # then has the same Numba types, whether or not a caller's array is writeable
+            x = self.x.view()
+            v = self.v.view()
+            x.flags.writeable = False
+            v.flags.writeable = False
+            self._args = (x, v, k.tc, self._pairbuf, self._nodal, self._hoff,
                           self._hkey, self._hf, self._touch, k.iw, k.fw, self.par, self._sti,
                           self._stf, self._s_ref)
         return self._args

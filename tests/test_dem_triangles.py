@@ -165,6 +165,26 @@ def test_far_spheres_margin_keeps_every_contact():
     assert np.abs(Fa - Fb).max() <= 1e-12 * np.abs(Fb).max()
 
 
+def test_read_only_node_arrays_next_to_a_wall():
+    """A read-only node array for the net beside a rigid wall (whose arrays are the set's
+    own) steps like a writeable one: all sets go to the compiled step with one type."""
+    nodes, tris = grid_mesh(n=4, h=0.125)
+    F = []
+    for writeable in (True, False):
+        s = DemSystem()
+        s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.01, 0.099, 0.02),
+                   velocity=(0.0, -1.0, 0.0))
+        s.add_triangle_set(nodes, tris, NET)
+        s.add_triangle_wall(nodes + [0.0, -0.5, 0.0], tris, NET)
+        x = nodes.copy()
+        x.flags.writeable = writeable
+        s.set_triangle_nodes(x)
+        for _ in range(20):
+            s.step(1e-5)
+        F.append(s.rock_force(0)[0])
+    assert np.abs(F[0][1]) > 1.0 and np.array_equal(F[0], F[1])
+
+
 def test_fold_contact_is_continuous_from_flat_to_sharp():
     # the contact potential (dem.triangle_contact): a concave fold gives two face contacts
     # minus the saddle term on the fold edge, so a shallow fold acts like a flat surface and a
