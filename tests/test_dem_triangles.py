@@ -185,6 +185,26 @@ def test_read_only_node_arrays_next_to_a_wall():
     assert np.abs(F[0][1]) > 1.0 and np.array_equal(F[0], F[1])
 
 
+def test_step_calls_the_compiled_entry():
+    """After its second step a system calls dem_step's compiled entry directly (not the
+    dispatcher, which types the argument tuple anew on every call), also after a pair-list
+    rebuild; if a Numba update removes the internals this relies on, the step still works
+    through the dispatcher and this test says so."""
+    from dem.system_step import dem_step
+    nodes, tris = grid_mesh(n=4, h=0.125)
+    s = DemSystem()
+    s.add_rock(Cluster.sphere(0.1, density=2500.0), ROCK, position=(0.0, 0.2, 0.0),
+               velocity=(0.0, -5.0, 0.0))
+    s.add_triangle_set(nodes, tris, NET)
+    for _ in range(3):
+        s.step(1e-5)
+    assert s._plan.resolved and s._plan.fn is not dem_step
+    builds = s.triangle_sets[0].n_rebuilds
+    while s.triangle_sets[0].n_rebuilds == builds:
+        s.step(1e-5)
+    assert s._plan.resolved and s._plan.fn is not dem_step
+
+
 def test_fold_contact_is_continuous_from_flat_to_sharp():
     # the contact potential (dem.triangle_contact): a concave fold gives two face contacts
     # minus the saddle term on the fold edge, so a shallow fold acts like a flat surface and a
