@@ -73,9 +73,9 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
     Only triangles touching a node near the spheres are examined, found through the node ->
     triangle adjacency nt_off/nt_tri, so the cost is one streaming pass over the nodes plus the
     nearby triangles, not a pass over all triangles.  Exactness: a triangle that reaches the
-    spheres' box (grown by r_max + skin) has all its nodes within its diameter of that box, and
-    its diameter is at most edge0 + 2 max|X - X0| (edge0: longest edge in the reference
-    configuration X0); so it has a node in the box grown by that bound.
+    spheres' box (grown by r_max + skin + extra) has all its nodes within its diameter of that
+    box, and its diameter is at most edge0 + 2 max|X - X0| (edge0: longest edge in the
+    reference configuration X0); so it has a node in the box grown by that bound.
     stamp (n_tri,) int64 scratch with values < stamp_value (marks visited triangles).
     A far sphere may move skin + extra before the list misses a contact of it (see
     pair_list_valid): with the rock's spin the fastest spheres are usually far from the
