@@ -7,6 +7,8 @@ DEM wall with the rock's E_DE), node_force (n_nodes,3) N: the contact forces the
 the nodes in the last step (zero on untouched nodes).  Also the Verlet pair list, the contact
 history (tangential springs per sphere-feature pair, double-buffered) and energy counters.
 """
+import math
+
 import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
@@ -113,6 +115,9 @@ class TriangleSet:
         self._kernel = _KernelData(t, x.shape[0])
         self.v = np.zeros_like(x) if velocities is None else \
             _as_nodes(velocities, x.shape[0], "velocities", name).copy()
+        if skin is not None and not (isinstance(skin, (int, float, np.floating))
+                                     and math.isfinite(skin) and skin >= 0):
+            raise ValueError(f"{name}: skin {skin} must be a finite number >= 0 (m) or None")
         self.skin = skin
         # node_force (N, the forces ON the nodes in the last step) and _x_ref (m, the nodes
         # when the pair list was built) are the two halves of one block (views, see _bind)

@@ -77,6 +77,9 @@ def test_bad_system_input():
         s.add_triangle_set(np.eye(3), [[0, 1, 2], [0, 1, 3]], ROCK, name="net")
     with pytest.raises(ValueError, match="net: triangle 0 is degenerate"):
         s.add_triangle_set([[0, 0, 0], [1, 0, 0], [2, 0, 0]], [[0, 1, 2]], ROCK, name="net")
+    for bad in (-0.01, float("nan"), "0.1"):
+        with pytest.raises(ValueError, match="net: skin .* must be a finite number >= 0"):
+            s.add_triangle_set(np.eye(3), [[0, 1, 2]], ROCK, name="net", skin=bad)
     with pytest.raises(ValueError, match="slope: normal .* must be a non-zero vector"):
         s.add_plane((0, 0, 0), (0, 0, 0), ROCK, name="slope")
     with pytest.raises(ValueError, match="gravity must be three finite numbers"):
