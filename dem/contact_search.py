@@ -20,6 +20,11 @@ import numpy as np
 
 from .triangle_geometry import point_triangle_distance2
 
+# the Verlet margin of a sphere with no triangle within r + FAR skin at a build, in skins (the
+# others have one skin): see build_sphere_triangle_pairs and pair_list_valid; larger values
+# make 'far' rarer and saved nothing (measured: 2, 3, 4)
+FAR = 2.0
+
 
 @numba.njit(cache=True)
 def _grid(sph_x, sph_r, pad):
@@ -66,18 +71,18 @@ def _grid(sph_x, sph_r, pad):
 
 @numba.njit(cache=True)
 def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, nt_tri, stamp,
-                                stamp_value, extra):
+                                stamp_value):
     """All (sphere, triangle) pairs with distance < r + skin (m), and which spheres are far:
-    no triangle within r + skin + extra (m).
+    no triangle within r + FAR skin.
 
     Only triangles touching a node near the spheres are examined, found through the node ->
     triangle adjacency nt_off/nt_tri, so the cost is one streaming pass over the nodes plus the
     nearby triangles, not a pass over all triangles.  Exactness: a triangle that reaches the
-    spheres' box (grown by r_max + skin + extra) has all its nodes within its diameter of that
+    spheres' box (grown by r_max + FAR skin) has all its nodes within its diameter of that
     box, and its diameter is at most edge0 + 2 max|X - X0| (edge0: longest edge in the
     reference configuration X0); so it has a node in the box grown by that bound.
     stamp (n_tri,) int64 scratch with values < stamp_value (marks visited triangles).
-    A far sphere may move skin + extra before the list misses a contact of it (see
+    A far sphere may move FAR skin before the list misses a contact of it (see
     pair_list_valid): with the rock's spin the fastest spheres are usually far from the
     surface, so this defers the next build.  'Far' is decided on bounding boxes (a lower bound
     of the distance), so a sphere is never taken for farther than it is.
@@ -86,6 +91,7 @@ def build_sphere_triangle_pairs(sph_x, sph_r, X, tris, skin, X0, edge0, nt_off, 
     s are pair_tri[pair_off[s]:pair_off[s+1]], in increasing triangle order."""
     ns = sph_x.shape[0]
     lo, h, n, cell_start, items, rmax = _grid(sph_x, sph_r, skin)
+    extra = (FAR - 1.0) * skin
     reach = rmax + skin + extra
     d0 = max_displacement2(X, X0)
     grow = reach + edge0 + 2.0 * math.sqrt(d0)
@@ -249,10 +255,10 @@ def any_moved(X, Xref, lim2):
 
 
 @numba.njit(cache=True)
-def pair_list_valid(sph_x, sph_ref, far, X, Xref, skin, extra, bound, check_nodes):
+def pair_list_valid(sph_x, sph_ref, far, X, Xref, skin, bound, check_nodes):
     """The Verlet test of a sphere-triangle pair list (build_sphere_triangle_pairs) in one
     call: True while, for every sphere, its displacement since the build + the nodes'
-    displacement < its margin (m): skin, or skin + extra for a far sphere.  The nodes'
+    displacement < its margin (m): skin, or FAR skin for a far sphere.  The nodes'
     displacement is bound (m, a bound the caller knows) plus, if check_nodes, the largest
     node displacement from Xref."""
     near2 = 0.0
@@ -264,7 +270,7 @@ def pair_list_valid(sph_x, sph_ref, far, X, Xref, skin, extra, bound, check_node
             far2 = d if d > far2 else far2
         else:
             near2 = d if d > near2 else near2
-    rest = min(skin - math.sqrt(near2), skin + extra - math.sqrt(far2)) - bound
+    rest = min(skin - math.sqrt(near2), FAR * skin - math.sqrt(far2)) - bound
     if not (rest > 0.0):
         return False
     if check_nodes and any_moved(X, Xref, rest * rest):

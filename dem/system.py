@@ -60,36 +60,24 @@ class _Plan:
     arrays, and the function to call with it (not state: snapshots skip it; rebuilt whenever
     an array in it is replaced)."""
 
-    def __init__(self, s, after_rebuild=None):
-        self.set_args = [ts.kernel_args() for ts in s.triangle_sets]
+    def __init__(self, s):
+        set_args = [ts.kernel_args() for ts in s.triangle_sets]
         self.generation = TriangleSet.generation
         self.rate = np.zeros(1)
-        sets = tuple(self.set_args) if self.set_args else (_null_set(),)
+        sets = tuple(set_args) if set_args else (_null_set(),)
         self.args = (s._rb, s.quat, s.rotm, s.mass, s.gravity, s._sb, s.sph_r, s.sph_rock,
                      s.plane_p, s.plane_n, s.par_pl, s.plane_xi, s.plane_active, s._pl_acc,
-                     sets, len(self.set_args), self.rate)
-        # the caller's node arrays: every other array here is the system's own, of fixed
-        # dtype, rank and layout, so a plan remade after a pair-list rebuild with the same
-        # node arrays has the same argument types and keeps the resolved entry
-        self.nodes = [(ts.x, ts.v) for ts in s.triangle_sets]
-        p = after_rebuild
-        if p is not None and p.resolved and all(
-                a is b and c is d for (a, c), (b, d) in zip(self.nodes, p.nodes)):
-            self.fn, self.resolved = p.fn, True
-        else:
-            self.fn = dem_step     # the dispatcher until it has compiled for these types
-            self.resolved = False
-        self.calls = 0
+                     sets, len(set_args), self.rate)
+        # the compiled entry for these argument types (5-10 us to look up); the dispatcher
+        # if there is none yet, and it would type a new argument tuple the slow way on
+        # every call (measured: +14 % on the impact step when each plan made after a
+        # pair-list rebuild started with two dispatcher calls)
+        self.fn = entry_point(self.args)
 
     def call(self, dt, drift, kick_after, first):
         st = self.fn(dt, drift, kick_after, first, *self.args)
-        if not self.resolved:
-            # resolved at the second call: a plan used once (a caller passing new node arrays
-            # every step) does not pay for the look-up
-            self.calls += 1
-            if self.calls == 2:
-                self.fn = entry_point(self.args)
-                self.resolved = True
+        if self.fn is dem_step:     # compiled by this call: take its entry from now on
+            self.fn = entry_point(self.args)
         return st
 
 
@@ -298,7 +286,7 @@ class DemSystem:
         while st >= 0:
             ts = self.triangle_sets[st]
             ts.rebuild(self.sph_x, self.sph_r, ts.skin if ts.skin is not None else self._skin)
-            plan = self._plan = _Plan(self, after_rebuild=plan)
+            plan = self._plan = _Plan(self)
             st = plan.call(dt, drift, kick_after, st)
         if st <= -3:
             raise self.triangle_sets[-3 - st].overflow_error()

@@ -23,7 +23,7 @@ import numpy as np
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
-from .triangle_set import (F_ACC, F_BOUND, F_EXTRA, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
+from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
                            I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS, I_TOUCHED)
 from .walls import plane_contacts
 
@@ -81,11 +81,9 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
             bound = stf[F_BOUND]
             far = pairs[ns + 1:2 * ns + 1]
             if check and bound < math.inf:
-                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], stf[F_EXTRA],
-                                     bound, False)
+                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], bound, False)
             else:
-                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], stf[F_EXTRA],
-                                     0.0, check)
+                ok = pair_list_valid(sph_x, s_ref, far, X, x_ref, stf[F_SKIN], 0.0, check)
             if not ok:
                 return k
         sti[I_NODES_SET] = 0

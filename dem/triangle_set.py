@@ -30,8 +30,7 @@ N_STI = 9
 F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
 F_SKIN = 4          # the skin the pair list was built with (m)
 F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
-F_EXTRA = 6         # the far spheres' extra margin (m, see build_sphere_triangle_pairs)
-N_STF = 7
+N_STF = 6
 
 
 class _KernelData:
@@ -218,15 +217,13 @@ class TriangleSet:
         """Build the Verlet pair list for spheres at sph_x (m), radii sph_r (m), skin (m), and
         grow the history buffers to what it can need (called by DemSystem.step)."""
         self._sti[I_REBUILDS] += 1
-        # spheres with no triangle within r + 2 skin may move 2 skin before the next build
         off, tri, far = build_sphere_triangle_pairs(
             sph_x, sph_r, self.x, self.triangles, skin, self._x0, self._edge0, self._nt_off,
-            self._nt_tri, self._stamp, self._sti[I_REBUILDS], skin)
+            self._nt_tri, self._stamp, self._sti[I_REBUILDS])
         self._pairbuf = np.concatenate([off, far, tri])
         np.copyto(self._x_ref, self.x)
         self._stf[F_BOUND] = 0.0
         self._stf[F_SKIN] = skin
-        self._stf[F_EXTRA] = skin
         self._s_ref = sph_x.copy()
         self._sti[I_HAS_PAIRS] = 1
         # contact terms (features with a non-zero coefficient, dem.triangle_contact): at most

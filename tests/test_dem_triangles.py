@@ -198,11 +198,11 @@ def test_step_calls_the_compiled_entry():
     s.add_triangle_set(nodes, tris, NET)
     for _ in range(3):
         s.step(1e-5)
-    assert s._plan.resolved and s._plan.fn is not dem_step
+    assert s._plan.fn is not dem_step
     builds = s.triangle_sets[0].n_rebuilds
     while s.triangle_sets[0].n_rebuilds == builds:
         s.step(1e-5)
-    assert s._plan.resolved and s._plan.fn is not dem_step
+    assert s._plan.fn is not dem_step
 
 
 def test_fold_contact_is_continuous_from_flat_to_sharp():
