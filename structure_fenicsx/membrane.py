@@ -55,8 +55,12 @@ def green_lagrange_voigt_tangent(u, e1, e2):
     10 000-triangle net). Not used with `wrinkling`: its slack/taut switch tests signs of
     principal strains that are exactly zero in some states (uniaxial stretch), so there the
     original expression is kept bit for bit."""
-    a1 = ufl.grad(u) * e1
-    a2 = ufl.grad(u) * e2
+    return _voigt_along(e1, e2, ufl.grad(u) * e1, ufl.grad(u) * e2)
+
+
+def _voigt_along(e1, e2, a1, a2):
+    """{E11, E22, 2E12} from the tangent frame e_a and the displacement derivatives a_a
+    along it (green_lagrange_voigt_tangent)."""
     return ufl.as_vector([ufl.dot(e1, a1) + 0.5 * ufl.dot(a1, a1),
                           ufl.dot(e2, a2) + 0.5 * ufl.dot(a2, a2),
                           ufl.dot(e1, a2) + ufl.dot(e2, a1) + ufl.dot(a1, a2)])
@@ -74,9 +78,7 @@ def reference_force_kinematics(u, v, frame):
     g2 = ufl.as_vector([frame[8], frame[9]])
     Gu, Gv = compat.reference_grad(u), compat.reference_grad(v)
     a1, a2 = Gu * g1, Gu * g2
-    eps = ufl.as_vector([ufl.dot(e1, a1) + 0.5 * ufl.dot(a1, a1),
-                         ufl.dot(e2, a2) + 0.5 * ufl.dot(a2, a2),
-                         ufl.dot(e1, a2) + ufl.dot(e2, a1) + ufl.dot(a1, a2)])
+    eps = _voigt_along(e1, e2, a1, a2)
     F1, F2 = e1 + a1, e2 + a2
     d1, d2 = Gv * g1, Gv * g2
     deps = ufl.as_vector([ufl.dot(F1, d1), ufl.dot(F2, d2), ufl.dot(F1, d2) + ufl.dot(F2, d1)])
