@@ -591,11 +591,19 @@ class Simulation:
             itf.push_rows(dem.triangle_node_forces(self.net_set), dem.triangle_touched_nodes(self.net_set))
             return
         h = dt / nsub
+        # the sub-steps' nodes in one kept array: the DEM keeps its compiled-call arguments
+        # while it is handed the same array objects
+        xk = getattr(self, "_x_sub", None)
+        if xk is None or xk.shape != x_new.shape:
+            xk = self._x_sub = np.empty_like(x_new)
         for k in range(1, nsub + 1):
             a = k / nsub
-            xk = x_new if k == nsub else (1 - a) * x_old + a * x_new
-            dem.set_triangle_nodes(np.ascontiguousarray(xk), np.ascontiguousarray(v_new), self.net_set,
-                                   None if hint is None else hint / nsub)
+            if k == nsub:
+                np.copyto(xk, x_new)
+            else:
+                np.multiply(x_old, 1 - a, out=xk)
+                xk += a * x_new
+            dem.set_triangle_nodes(xk, v_new, self.net_set, None if hint is None else hint / nsub)
             dem.step(h)
             if k == 1:
                 np.copyto(f_avg, dem.triangle_node_forces(self.net_set))
