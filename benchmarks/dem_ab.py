@@ -9,27 +9,25 @@ waving surface, dt = 5e-5 s), `--pairs` times each, alternating.
 
 Run: .venv/bin/python benchmarks/dem_ab.py REV [--pairs 8] [--steps 1500]
 Prints the medians, the per-pair ratios this/REV and, last, one JSON line with
-ref_us, this_us, ratio (median of the per-pair ratios), pairs, rev.
+ref_us, this_us, ratio (median of the per-pair ratios), pairs, rev, bit_identical (the final
+rock positions of the two versions equal).
 """
 import argparse
 import importlib
 import json
-import math
 import os
 import statistics
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ROOT = os.path.dirname(HERE)
 sys.path.insert(0, ROOT)
-from meshes.flat_net import rectangle_groups  # noqa: E402
-
-DT = 5e-5
+sys.path.insert(0, HERE)
+from dem_step import DT, build, timed_step  # noqa: E402
 
 
 def load(package):
@@ -39,37 +37,11 @@ def load(package):
             importlib.import_module(package + ".system").DemSystem)
 
 
-def build(api):
-    """The impact case of benchmarks/dem_step.py with one dem package's classes."""
-    Cluster, ContactMaterial, DemSystem = api
-    cl = Cluster.from_file(os.path.join(ROOT, "meshes", "clusters", "t092.csv"))
-    rock = ContactMaterial(2e6, 0.25, friction=0.4, restitution=0.6)
-    net = ContactMaterial(2e6, 0.25)
-    nodes, groups = rectangle_groups((10.0, 10.0), (100, 100), origin=(-5.0, 0.0, -5.0))
-    s = DemSystem()
-    rmin = -(cl.positions[:, 1].min() - cl.radii.max())
-    s.add_rock(cl, rock, position=(0.0, rmin + 0.01, -0.2), velocity=(0, -12.08, 10.01),
-               angular_velocity=(22.0, 0, 0), orientation=(1, 0, 0, 0))
-    v = np.zeros_like(nodes)
-    s.add_triangle_set(nodes, groups["net"][1], net, velocities=v)
-    return s, nodes.copy(), v
-
-
 def run(api, steps):
-    """us per timed step (node update untimed, as in dem_step.py) and the final position."""
-    s, x, v = build(api)
-    t, acc = 0.0, 0.0
-    w = 2 * math.pi * 2.0
+    """us per timed step of dem_step.py's impact case and the final rock position."""
+    s, x, v = build("impact", api)
     phase = 0.7 * x[:, 0]
-    for _ in range(steps):
-        t += DT
-        x[:, 1] = 0.02 * np.sin(w * t + phase)
-        v[:, 1] = 0.02 * w * np.cos(w * t + phase)
-        t0 = time.perf_counter()
-        s.set_triangle_nodes(x, v, max_move=0.02 * w * DT)
-        s.step(DT)
-        s.triangle_node_forces()
-        acc += time.perf_counter() - t0
+    acc = sum(timed_step(s, x, v, (k + 1) * DT, phase) for k in range(steps))
     return acc / steps * 1e6, s.pos[0].copy()
 
 

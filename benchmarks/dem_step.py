@@ -45,7 +45,14 @@ def surface():
     return nodes, groups["net"][1]
 
 
-def build(case):
+W = 2 * math.pi * 2.0       # the surface waves at 2 Hz, 2 cm
+
+
+def build(case, api=(Cluster, ContactMaterial, DemSystem)):
+    """(system, node positions, node velocities) of a case; api: the (Cluster,
+    ContactMaterial, DemSystem) classes to build it with (benchmarks/dem_ab.py passes another
+    revision's)."""
+    Cluster, ContactMaterial, DemSystem = api
     cl = Cluster.from_file(os.path.join(HERE, "..", "meshes", "clusters", "t092.csv"))
     rock = ContactMaterial(2e6, 0.25, friction=0.4, restitution=0.6, name="T092")
     net = ContactMaterial(2e6, 0.25, name="surface")
@@ -63,6 +70,20 @@ def build(case):
     return s, nodes.copy(), vel
 
 
+def timed_step(s, x, v, t, phase, hint=True):
+    """Move the surface to time t (the structure's update, not timed) and time one DEM step
+    with its node update and force gathering; returns the seconds."""
+    x[:, 1] = 0.02 * np.sin(W * t + phase)
+    v[:, 1] = 0.02 * W * np.cos(W * t + phase)
+    t0 = time.perf_counter()
+    # the node-move bound a coupling passes (the structure's update kernel computes its
+    # largest node step at no extra pass); here from the surface's known motion
+    s.set_triangle_nodes(x, v, max_move=0.02 * W * DT if hint else None)
+    s.step(DT)
+    s.triangle_node_forces()
+    return time.perf_counter() - t0
+
+
 def run(case, steps, repeats, hint=True):
     """Median us/step over repeats; each impact repeat restarts from first contact so every
     timed step is in the contact phase."""
@@ -75,21 +96,11 @@ def run(case, steps, repeats, hint=True):
             s, x, v = build(case)
             t = 0.0
             phase = 0.7 * x[:, 0]
-        w = 2 * math.pi * 2.0                              # 2 Hz, 2 cm waving surface
         r0 = s.triangle_sets[0].n_rebuilds
         acc = 0.0
         for k in range(steps):
             t += DT
-            # the structure's update (not timed): nodes move vertically
-            x[:, 1] = 0.02 * np.sin(w * t + phase)
-            v[:, 1] = 0.02 * w * np.cos(w * t + phase)
-            t0 = time.perf_counter()
-            # the node-move bound a coupling passes (the structure's update kernel computes
-            # its largest node step at no extra pass); here from the surface's known motion
-            s.set_triangle_nodes(x, v, max_move=0.02 * w * DT if hint else None)
-            s.step(DT)
-            f = s.triangle_node_forces()
-            acc += time.perf_counter() - t0
+            acc += timed_step(s, x, v, t, phase, hint)
             if rep > 0:
                 contacts.append(s.triangle_sets[0].n_contacts)
         if rep > 0:                                        # the first repeat is warm-up
@@ -100,7 +111,7 @@ def run(case, steps, repeats, hint=True):
             "contacts": float(np.mean(contacts)), "max_contacts": int(max(contacts)),
             "rebuilds": rebuilds, "steps": steps * repeats,
             "pairs": int(ts.pairs[1].shape[0]), "rock_y": float(s.pos[0, 1]),
-            "node_force_sum": float(np.abs(f).sum())}
+            "node_force_sum": float(np.abs(s.triangle_node_forces()).sum())}
 
 
 def jit_time():
