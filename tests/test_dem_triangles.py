@@ -186,7 +186,7 @@ def test_read_only_node_arrays_next_to_a_wall():
 
 
 def test_step_calls_the_compiled_entry():
-    """After its second step a system calls dem_step's compiled entry directly (not the
+    """After its first step a system calls dem_step's compiled entry directly (not the
     dispatcher, which types the argument tuple anew on every call), also after a pair-list
     rebuild; if a Numba update removes the internals this relies on, the step still works
     through the dispatcher and this test says so."""
