@@ -29,7 +29,7 @@ import numpy as np
 from .outputs import CsvTable, RunOutputs
 
 FILE = "checkpoint.pkl"
-VERSION = 2      # 2: DEM rock state as one block, triangle-set state arrays (session 4)
+VERSION = 2      # 2: DEM rock state as one block, triangle-set state arrays
 
 # Structure attributes a step changes (scalars); the per-node arrays are listed separately
 _S_SCALARS = ("_started", "time", "steps", "dissipated", "external_work", "interface_work",

@@ -5,8 +5,8 @@ ladders: in dt for every quantity (final position, max net deflection, final spe
 the final rock position and speed. (The max nodal deflection of the off-centre impact is not
 monotone in h: the peak lies between nodes, and the node nearest to it moves with the mesh.)
 
-Measured (4 levels, see README "Convergence"): dt order ~1.4 in position and speed, ~2.1 in
-the deflection; h order ~0.9-1.0 in position and speed."""
+Measured (4 levels, see docs/validation.md "Convergence"): dt order ~1.4 in position and
+speed, ~2.1 in the deflection; h order ~0.9-1.0 in position and speed."""
 import csv
 import math
 import os

@@ -1,7 +1,7 @@
 """Stiff and extreme cases: each either runs stably with the energy balance within 1 %
 (`max_energy_balance_error` of the summary) or is refused with a clear message (a one-line
 SceneError, or a RunStopped naming the step). Coarse nets (8 x 8 on 4 m), short end times, no
-plots or XDMF. The measured numbers are in README "Stiff and extreme cases"."""
+plots or XDMF. The measured numbers are in docs/validation.md "Stiff and extreme cases"."""
 import csv
 import os
 import re
