@@ -977,6 +977,10 @@ class SlidingCable:
         self.n_full_pdas = 8
         self._slip_total = np.zeros(m)
         self.dissipated_energy = 0.0
+        # the friction state before the last `update` and that update's friction work [J]:
+        # the state valid at the positions the update started from (see `strain_energy`)
+        self._Lc_prev = self._Lc.copy()
+        self.last_friction_work = 0.0
         self.elastic_energy_released = 0.0
         self.last_iterations = 0
         self.n_not_converged = 0
@@ -1017,6 +1021,8 @@ class SlidingCable:
         if Lc.shape != self._Lc.shape or np.any(Lc <= 0):
             raise ValueError(f"{self.name}: bad chain lengths in state")
         self._Lc[:] = Lc
+        self._Lc_prev[:] = Lc
+        self.last_friction_work = 0.0
         self.dissipated_energy = float(state.get("dissipated_energy", 0.0))
         self.elastic_energy_released = float(state.get("elastic_energy_released", 0.0))
         if "state" in state:
@@ -1051,6 +1057,7 @@ class SlidingCable:
         if self.n_chains == 1:
             return 0.0
         x = self._check_x(x)
+        self._Lc_prev[:] = self._Lc
         diss, fw, it, conv = _return_map(
             x, self._seg_chain, self._fnode, self._fmu, self._mode, self._Lc, self.A,
             self.E, self.prestress, self.no_compression, self.tol, self.max_iter,
@@ -1070,6 +1077,7 @@ class SlidingCable:
         self._slip_total += self._delta
         self.dissipated_energy += fw
         self.elastic_energy_released += diss
+        self.last_friction_work = fw
         return fw
 
     def _chain_state(self, x):
@@ -1085,12 +1093,22 @@ class SlidingCable:
         _, _, N = self._chain_state(x)
         return N[self._seg_chain]
 
-    def strain_energy(self, x):
-        """Elastic energy sum_c A L_c S_c^2/(2E) [J] (zero for slack chains)."""
+    def strain_energy(self, x, previous=False):
+        """Elastic energy sum_c A L_c S_c^2/(2E) [J] (zero for slack chains) at positions x.
+
+        The energy is a function of the positions AND the friction state L_c, and a state
+        belongs to the positions it was mapped at.  Default: the committed state (valid at
+        the positions of the last `update`).  ``previous=True``: the state before the last
+        `update` (valid at the positions the update started from, x_n when the last update
+        was at x_n+1).  Pairing x_n with the state of x_n+1 is wrong while the rope slips:
+        the rope that passed a node during the step is then missing from (or added to) the
+        chains at their old lengths, an error ~ EA (slip per step)^2 / L_c, i.e. O(dt^2)
+        and far above the true energy of a lightly loaded, stiff rope."""
+        Lc = self._Lc_prev if previous else self._Lc
         _, lc, _ = self._chain_state(x)
-        lam = lc / self._Lc
+        lam = lc / Lc
         S = self.prestress + 0.5 * self.E * (lam * lam - 1.0)
-        w = self.A * self._Lc * S * S / (2.0 * self.E)
+        w = self.A * Lc * S * S / (2.0 * self.E)
         if self.no_compression:
             w = np.where(S > 0.0, w, 0.0)
         return float(w.sum())
@@ -1305,15 +1323,29 @@ class SlidingCableComponent:
         self.cable.update(self.x, dt)
 
     def strain_energy(self):
-        """Elastic energy [J] at the displacement last pulled (same on every rank)."""
+        """Elastic energy [J] at the displacement last pulled (same on every rank), with the
+        committed friction state (the one of the positions of the last `after_step`)."""
         return self.cable.strain_energy(self.x)
+
+    def strain_energy_at_step_start(self):
+        """Elastic energy [J] at the displacement last pulled with the friction state of the
+        last step's start: `after_step` has already mapped the state to u_n+1, and
+        `Structure.energies` reports t_n (pull u_n first; same on every rank)."""
+        return self.cable.strain_energy(self.x, previous=True)
 
     def dissipated(self):
         """Friction work so far [J] (same on every rank)."""
         return self.cable.dissipated_energy
 
+    def dissipated_at_step_start(self):
+        """Friction work up to the last step's start t_n [J]: without the work of the return
+        mapping at u_n+1 done by the last `after_step` (pairs with
+        `strain_energy_at_step_start`)."""
+        return self.cable.dissipated_energy - self.cable.last_friction_work
+
     def reset_dissipation(self):
         self.cable.dissipated_energy = 0.0
+        self.cable.last_friction_work = 0.0
 
     def get_state(self):
         """The friction state (unstretched chain lengths, stick/slip) for save/restart."""

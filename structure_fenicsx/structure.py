@@ -308,8 +308,12 @@ class Structure:
         """Energy terms [J] at the time of the last completed step's start (t_n).
 
         Call right after `step`: kinetic uses v_n, strain/gravity use u_n, and the accumulated
-        dissipation/work are counted up to t_n. Returns a dict with `balance` = initial total
-        minus current total (zero for a perfect scheme)."""
+        dissipation/work are counted up to t_n. A component whose internal state the step has
+        already advanced to t_n+1 in its `after_step` (the sliding cable's friction state)
+        reports its strain energy and dissipation of t_n through `strain_energy_at_step_start`
+        / `dissipated_at_step_start`: u_n with the state of u_n+1 is not a state of the run.
+        Returns a dict with `balance` = initial total minus current total (zero for a perfect
+        scheme)."""
         st = self.state
         dt = self._dt_last
         u_n = st.u - dt * st.v
@@ -319,11 +323,12 @@ class Structure:
         strain = 0.0
         for c in self.components:
             c.pull_displacement()
-            strain += c.strain_energy()
+            strain += getattr(c, "strain_energy_at_step_start", c.strain_energy)()
         st.u[:] = u_save
         grav = -st.sum(float(np.dot(self.f_grav, u_n)))
         dissip = self.dissipated - self._dissip_tail + sum(
-            c.dissipated() for c in self.components if hasattr(c, "dissipated"))
+            getattr(c, "dissipated_at_step_start", c.dissipated)()
+            for c in self.components if hasattr(c, "dissipated"))
         work = self.external_work - self._work_tail[0]
         iwork = self.interface_work - self._work_tail[1]
         return dict(time=self.time - dt, kinetic=kinetic, strain=strain,
