@@ -243,7 +243,7 @@ class Simulation:
                 raise SceneError(f"{sc['_file']}: [structure].initial_state: {e}") from None
             info = {"initial_state": path}
         elif st["relax"]:
-            from structure_fenicsx.dynamic_relaxation import relax, residual_max
+            from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax, residual_max
             safety = sc["time"]["safety"]
             dt_r = safety * self.limits["structure"]
             scale_to = None
@@ -252,8 +252,11 @@ class Simulation:
                        if getattr(c, "cell_name", None) == "triangle"]
                 scale_to = safety * min(mem) if mem else None
             t0 = time.perf_counter()
-            ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"],
-                                   mass_scale_to=scale_to, safety=safety)
+            try:
+                ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"],
+                                       mass_scale_to=scale_to, safety=safety)
+            except RelaxationDiverged as e:
+                raise RunStopped(f"dead-load relaxation: {e}") from None
             if not ok:
                 raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
                                  f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")
@@ -262,11 +265,15 @@ class Simulation:
                 os.makedirs(self.out, exist_ok=True)
                 s.save_state(os.path.join(self.out, "deadload.npz"))
             R = s.reactions()
+            # the supports balance the total applied load (weight + point loads, as vectors)
+            load = s.comm.allreduce((s.f_grav + s.f_load + s.state.f_ext).reshape(-1, 3).sum(axis=0))
             info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
-                    "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity))}
+                    "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity)),
+                    "applied_load_N": load.tolist(), "reaction_imbalance_N": float(np.linalg.norm(R + load))}
             if self.rank == 0:
-                print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, "
-                      f"support reactions {np.linalg.norm(R):.6g} N vs weight {info['weight_N']:.6g} N")
+                print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, support "
+                      f"reactions {np.linalg.norm(R):.6g} N balance the applied load (weight + point "
+                      f"loads) {np.linalg.norm(load):.6g} N to {info['reaction_imbalance_N']:.3g} N")
         if self.interface is not None:
             x, v = self.interface.pull()
             self.dem.set_triangle_nodes(x, v, self.net_set)

@@ -5,17 +5,199 @@ from one step to the next), all velocities are set to zero and the scheme restar
 The state therefore slides down the potential energy towards its minimum. Converged when the
 largest residual force on a free dof is below `tol` times the largest applied nodal force
 (gravity + loads), or below `atol` [N].
+
+Safeguards:
+
+- a non-finite residual (checked every `check_every` steps) stops the relaxation at once
+  (`RelaxationDiverged`), naming the global node, its direction and the components using it;
+- the step is kept stable while the tangent stiffness grows. The starting step comes from the
+  components' stable steps, bounds at the reference state; a law that stiffens under stretch
+  (Green-Lagrange laws: the uniaxial tangent E (3 lam^2 - 1)/2 doubles at lam = 1.29), and the
+  overshoot of a suddenly applied dead load, can take omega_max dt past 2. The test is the
+  Rayleigh quotient of the current motion, rho = v.K_t v / v.M v (K_t v by a forward
+  difference of f_int along v: one extra assembly), the kinetic-energy weighted mean of
+  omega^2 of the modes in motion. A stable relaxation moves mostly in low modes
+  (rho dt^2 << 4); an unstable mode (omega dt > 2) grows every step until it carries the
+  motion, and then rho dt^2 > 4. The test runs at every residual check, and at once when the
+  kinetic energy more than doubles in one step more than three steps after a restart from rest
+  (from rest under a constant force it grows as 1 : 9 : 25 : 49, ratios 9, 2.8, 1.96, ...).
+  Past rho dt^2 > 4 x 0.9^2 the state goes back to the last check that passed (positions and
+  component states, at rest) and the step is multiplied by 0.7, at most `max_backoffs` times.
+  The new step is not taken from rho: rho is measured in the blown-up state, where the
+  stiffness is far above that of the state returned to; a fixed factor with the state restored
+  reaches a step stable along the path in a few back-offs. A stable run never meets the
+  threshold and the test leaves its state bit for bit, so its results do not change.
 """
 import numpy as np
 from mpi4py import MPI
 
+_UNSTABLE = 4.0 * 0.9 ** 2     # rho dt^2 above this: a mode near or past omega dt = 2 dominates
+_BACKOFF = 0.7                 # factor on the step per back-off
+# from rest under a constant force the half-step kinetic energies grow as 1 : 9 : 25 : 49 ...
+# (ratios 9, 2.8, 1.96, ...): after _RAMP steps a ratio above _JUMP triggers the test at once
+_RAMP, _JUMP = 3, 2.0
+
+
+class RelaxationDiverged(RuntimeError):
+    """The relaxation produced a non-finite residual, or stayed unstable after the back-offs."""
+
+
+def residual(structure):
+    """f_grav + f_load + f_ext - f_int on the free dofs, 0 on held ones [N] (owned dofs;
+    collective: assembles f_int at the current displacement)."""
+    st = structure.state
+    structure.internal_force()
+    return np.where(structure.free, structure.f_grav + structure.f_load + st.f_ext - st.f_int, 0.0)
+
 
 def residual_max(structure):
     """max |f_grav + f_load + f_ext - f_int| over free dofs [N] (collective)."""
-    st = structure.state
-    structure.internal_force()
-    r = np.where(structure.free, structure.f_grav + structure.f_load + st.f_ext - st.f_int, 0.0)
+    r = residual(structure)
     return structure.comm.allreduce(float(np.abs(r).max(initial=0.0)), op=MPI.MAX)
+
+
+def _nonfinite_message(structure, r, step):
+    """Name the first global dof with a non-finite residual (collective)."""
+    st = structure.state
+    bad = np.nonzero(~np.isfinite(r))[0]
+    lo = st.node_range[0]
+    first = 3 * lo + int(bad[0]) if len(bad) else np.iinfo(np.int64).max
+    first = structure.comm.allreduce(first, op=MPI.MIN)
+    node, k = divmod(first, 3)
+    users = [c.name for c in structure.components if node in set(np.asarray(c.node_ids()).tolist())]
+    return (f"dynamic relaxation: non-finite residual force at step {step}: node {node}, "
+            f"{'xyz'[k]} direction (used by {', '.join(users) if users else 'point masses only'}); "
+            f"the state is lost (a step above the stable one, or a law evaluated out of its range)")
+
+
+def _rayleigh_quotient(structure, f_int_u):
+    """rho = v.K_t v / v.M v [1/s^2] of the current half-step velocity v, K_t v by a forward
+    difference of f_int along v (f_int_u: f_int at the current u); 0 if v = 0 (collective).
+    Leaves u unchanged (restored bit for bit) and f_int at the perturbed state."""
+    st = structure.state
+    v = np.where(structure.free, st.v, 0.0)
+    vmax = structure.comm.allreduce(float(np.abs(v).max(initial=0.0)), op=MPI.MAX)
+    vmv = st.sum(float(np.dot(st.m * v, v)))
+    if not (vmax > 0.0 and vmv > 0.0):
+        return 0.0
+    umax = structure.comm.allreduce(float(np.abs(st.u).max(initial=0.0)), op=MPI.MAX)
+    ext = np.ptp(st.X, axis=0).max() if len(st.X) else 0.0
+    ext = structure.comm.allreduce(float(ext), op=MPI.MAX)
+    h = 1e-7 * max(umax, ext, 1e-3) / vmax           # largest perturbation: 1e-7 x the size
+    u0 = st.u.copy()
+    st.u[:] = u0 + h * v
+    structure.internal_force()
+    vkv = st.sum(float(np.dot(v, st.f_int - f_int_u))) / h
+    st.u[:] = u0
+    return max(vkv / vmv, 0.0)
+
+
+class _StepGuard:
+    """Snapshots at the checks that pass, the Rayleigh-quotient test, and the back-off."""
+
+    def __init__(self, structure, max_backoffs):
+        self.s = structure
+        self.max_backoffs = max_backoffs
+        self.backoffs = 0
+        self.snapshot()
+
+    def snapshot(self):
+        s = self.s
+        self.u = s.state.u.copy()
+        self.comp = [(c, c.get_state()) for c in s.components if hasattr(c, "get_state")]
+
+    def unstable(self, dt):
+        """rho of the current motion if it signals an unstable step, else None."""
+        f = self.s.state.f_int.copy()
+        rho = _rayleigh_quotient(self.s, f)
+        return rho if rho * dt * dt > _UNSTABLE else None
+
+    def back_off(self, dt, rho, step):
+        """Return to the snapshot at rest with a smaller step; the new step [s]."""
+        if self.backoffs >= self.max_backoffs:
+            raise RelaxationDiverged(
+                f"dynamic relaxation: the step stays unstable at step {step} after "
+                f"{self.backoffs} back-offs (dt = {dt:.4g} s, measured omega dt = "
+                f"{np.sqrt(rho) * dt:.3g} > 2)")
+        self.backoffs += 1
+        s = self.s
+        s.state.u[:] = self.u
+        for c, state in self.comp:
+            c.set_state(state)
+        s.state.v[:] = 0.0
+        s._started = False
+        return _BACKOFF * dt
+
+
+def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, mass_scale_to=None,
+          safety=0.8, adapt=True, max_backoffs=10):
+    """Run kinetic-damping dynamic relaxation; returns (converged, steps, residual [N]).
+
+    mass_scale_to [s]: if given, components whose stable step is below it relax with
+    fictitious masses (`_scale_masses`) and the step becomes min(mass_scale_to, safety x the
+    structure's new stable step) instead of dt; the true masses are restored afterwards.
+    adapt: keep the step stable as the stiffness grows (module docstring); the step actually
+    used at the end is `structure.relax_dt` [s], the number of back-offs
+    `structure.relax_backoffs`. Raises RelaxationDiverged at the first non-finite residual
+    (naming the node) or when the step stays unstable after `max_backoffs` back-offs."""
+    st = structure.state
+    f_scale = structure.comm.allreduce(
+        float(np.abs(np.where(structure.free, structure.f_grav + structure.f_load, 0.0)).max(initial=0.0)), op=MPI.MAX)
+    target = max(tol * f_scale, atol)
+    damping, structure.damping = structure.damping, 0.0
+    m_true = None
+    if mass_scale_to is not None and mass_scale_to > dt:
+        m_true = _scale_masses(structure, mass_scale_to / safety)
+        dt = min(mass_scale_to, safety * structure.stable_dt()[0])
+    st.v[:] = 0.0
+    structure._started = False
+    ke_old = 0.0
+    res = np.inf
+    guard = _StepGuard(structure, max_backoffs) if adapt else None
+    since = 0                       # steps since the last restart from rest
+    try:
+        for k in range(1, max_steps + 1):
+            structure.step(dt)
+            ke = structure.kinetic_energy_half()
+            since += 1
+            if guard is not None and since > _RAMP and ke > _JUMP * ke_old:
+                # kinetic energy growing faster than a start from rest allows: test now
+                rho = guard.unstable(dt)
+                if rho is not None:
+                    dt = guard.back_off(dt, rho, k)
+                    ke_old, since = 0.0, 0
+                    continue
+            if ke < ke_old:
+                st.v[:] = 0.0
+                structure._started = False
+                ke = 0.0
+                since = 0
+            ke_old = ke
+            if k % check_every == 0:
+                r = residual(structure)
+                finite = structure.comm.allreduce(bool(np.isfinite(r).all()), op=MPI.LAND)
+                if not finite:
+                    raise RelaxationDiverged(_nonfinite_message(structure, r, k))
+                res = structure.comm.allreduce(float(np.abs(r).max(initial=0.0)), op=MPI.MAX)
+                if res <= target:
+                    return True, k, res
+                if guard is not None:
+                    rho = guard.unstable(dt) if ke > 0.0 else None
+                    if rho is None:
+                        guard.snapshot()
+                    else:
+                        dt = guard.back_off(dt, rho, k)
+                        ke_old, since = 0.0, 0
+        return False, max_steps, res
+    finally:
+        structure.relax_dt = dt
+        structure.relax_backoffs = guard.backoffs if guard is not None else 0
+        structure.damping = damping
+        if m_true is not None:
+            st.m[:] = m_true
+            structure.update_inverse_mass()
+        st.v[:] = 0.0
+        structure._started = False
 
 
 def _scale_masses(structure, dt_target):
@@ -35,46 +217,3 @@ def _scale_masses(structure, dt_target):
     st.m[:] = m_true * np.repeat(factor[lo:hi], 3)
     structure.update_inverse_mass()
     return m_true
-
-
-def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, mass_scale_to=None,
-          safety=0.8):
-    """Run kinetic-damping dynamic relaxation; returns (converged, steps, residual [N]).
-
-    mass_scale_to [s]: if given, components whose stable step is below it relax with
-    fictitious masses (`_scale_masses`) and the step becomes min(mass_scale_to, safety x the
-    structure's new stable step) instead of dt; the true masses are restored afterwards."""
-    st = structure.state
-    f_scale = structure.comm.allreduce(
-        float(np.abs(np.where(structure.free, structure.f_grav + structure.f_load, 0.0)).max(initial=0.0)), op=MPI.MAX)
-    target = max(tol * f_scale, atol)
-    damping, structure.damping = structure.damping, 0.0
-    m_true = None
-    if mass_scale_to is not None and mass_scale_to > dt:
-        m_true = _scale_masses(structure, mass_scale_to / safety)
-        dt = min(mass_scale_to, safety * structure.stable_dt()[0])
-    st.v[:] = 0.0
-    structure._started = False
-    ke_old = 0.0
-    res = np.inf
-    try:
-        for k in range(1, max_steps + 1):
-            structure.step(dt)
-            ke = structure.kinetic_energy_half()
-            if ke < ke_old:
-                st.v[:] = 0.0
-                structure._started = False
-                ke = 0.0
-            ke_old = ke
-            if k % check_every == 0:
-                res = residual_max(structure)
-                if res <= target:
-                    return True, k, res
-        return False, max_steps, res
-    finally:
-        structure.damping = damping
-        if m_true is not None:
-            st.m[:] = m_true
-            structure.update_inverse_mass()
-        st.v[:] = 0.0
-        structure._started = False

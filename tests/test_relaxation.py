@@ -1,0 +1,110 @@
+"""Dynamic relaxation under a stiffening law: a stable step as the tangent grows, a named stop
+at the first non-finite residual.
+
+A 1 m x 1 m orthotropic (Muensch-Reinhardt) membrane, stiff direction along x, is pulled in x
+by dead loads on its right edge (left edge held in x, one corner in y, all nodes in z). The
+law is linear in the Green-Lagrange strain, so the equilibrium is the homogeneous uniaxial
+state S11 = Ex E11, S22 = 0:
+
+    P11 = lam1 Ex (lam1^2 - 1) / 2   (1st Piola-Kirchhoff traction of the dead load),
+    lam2^2 = 1 - 2 nu_yx E11,        E11 = (lam1^2 - 1) / 2,
+
+which linear triangles represent exactly (consistent edge loads: half at the corners). At
+lam1 = 1.4 the uniaxial tangent Ex (3 lam1^2 - 1)/2 is 2.4x the reference one, and the
+dynamic overshoot of the suddenly applied load goes further: the step from the reference
+state at the default safety 0.8 blows up within 50 steps.
+"""
+import re
+
+import numpy as np
+import pytest
+
+from meshes.flat_net import rectangle
+from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax
+from structure_fenicsx.membrane import Membrane
+from structure_fenicsx.structure import Structure
+
+EX, EY, G, NU, T, RHO = 1.4e8, 0.23e8, 0.81e8, 0.05, 8.6e-3, 581.4
+NU_YX = NU * EX / EY          # eq. 12, the paper's convention
+
+
+def pulled_membrane(lam1, n=4):
+    X, cells, _ = rectangle(n, n, 1.0, 1.0)
+    s = Structure(X)
+    s.add(Membrane(cells, thickness=T, density=RHO, Ex=EX, Ey=EY, G=G, nu_xy=NU))
+    left = np.nonzero(X[:, 0] < 1e-9)[0]
+    right = np.nonzero(X[:, 0] > 1 - 1e-9)[0]
+    s.fix(left, "x")
+    s.fix([0], "y")
+    s.fix(np.arange(len(X)), "z")
+    F = lam1 * EX * (lam1 ** 2 - 1) / 2 * T * 1.0            # P11 x reference edge area
+    corner = (X[right, 1] < 1e-9) | (X[right, 1] > 1 - 1e-9)
+    for i, w in zip(right, np.where(corner, 0.5, 1.0) / n):
+        s.add_point_load([i], (F * w, 0.0, 0.0))
+    s.finalize()
+    return s, X
+
+
+def test_stiffening_membrane_relaxes_to_the_uniaxial_state():
+    lam1 = 1.4
+    s, X = pulled_membrane(lam1)
+    dt = 0.8 * s.stable_dt()[0]                    # the default time.safety
+    ok, steps, res = relax(s, dt, tol=1e-8, max_steps=40000)
+    assert ok and np.isfinite(res)
+    assert s.relax_backoffs >= 1 and s.relax_dt < dt   # the step was unstable and was lowered
+    lam2 = np.sqrt(1 - 2 * NU_YX * (lam1 ** 2 - 1) / 2)
+    U = s.displacement()
+    # tol 1e-8 of the largest nodal load: the residual strain is ~1e-8 (x a modest condition
+    # number of the 4 x 4 mesh), far below 1e-6
+    assert U[:, 0] == pytest.approx((lam1 - 1) * X[:, 0], abs=1e-6)
+    assert U[:, 1] == pytest.approx((lam2 - 1) * X[:, 1], abs=1e-6)
+    s.destroy()
+
+
+def test_unstable_relaxation_stops_at_the_first_nonfinite_residual_naming_the_node():
+    s, X = pulled_membrane(1.4)
+    dt = 0.8 * s.stable_dt()[0]
+    with pytest.raises(RelaxationDiverged) as err:
+        relax(s, dt, tol=1e-8, max_steps=40000, adapt=False)   # no step control: blows up
+    msg = str(err.value)
+    m = re.search(r"non-finite residual force at step (\d+): node (\d+), ([xyz]) direction "
+                  r"\(used by membrane\)", msg)
+    assert m, msg
+    step, node, comp = int(m.group(1)), int(m.group(2)), "xyz".index(m.group(3))
+    assert step % 50 == 0 and step <= 1000          # at a residual check, long before the end
+    assert 0 <= node < len(X) and s.free[3 * node + comp]    # a free dof of the mesh
+    s.destroy()
+
+
+def test_a_stable_relaxation_is_not_touched_by_the_step_control():
+    """Small stretch (tangent +3 %): the same steps and state with and without the control."""
+    runs = []
+    for adapt in (True, False):
+        s, X = pulled_membrane(1.01)
+        dt = 0.8 * s.stable_dt()[0]
+        ok, steps, res = relax(s, dt, tol=1e-8, max_steps=40000, adapt=adapt)
+        assert ok
+        runs.append((steps, res, s.displacement()))
+        s.destroy()
+    assert runs[0][0] == runs[1][0] and runs[0][1] == runs[1][1]
+    assert np.array_equal(runs[0][2], runs[1][2])
+
+
+def test_dead_load_reactions_are_reported_against_the_total_applied_load(capsys):
+    """net_sag relaxed: weight + the 2 kN point load, as vectors; the supports' total differs
+    from it by the sum of the residual forces on the free dofs, at most n_free x residual."""
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    sim = Simulation(load_scene("demos/net_sag.toml", ["structure.relax=true"]), out=None)
+    info = sim.prepare_structure()
+    s = sim.structure
+    n_free = int(s.free.sum())
+    W = info["weight_N"]
+    assert W > 0
+    assert info["applied_load_N"] == pytest.approx([0.0, -(W + 2000.0), 0.0], rel=1e-12, abs=1e-9)
+    R = np.array(info["reaction_N"])
+    assert info["reaction_imbalance_N"] == pytest.approx(np.linalg.norm(R + info["applied_load_N"]))
+    assert info["reaction_imbalance_N"] <= n_free * info["relax_residual_N"]
+    line = capsys.readouterr().out
+    assert "applied load (weight + point loads)" in line and "vs weight" not in line
+    sim.destroy()
