@@ -58,8 +58,11 @@ def run_one(scene_path, sets, out):
 
 
 def sweep(scene_path, vary_items, out, jobs=None, extra_sets=()):
+    """Run every combination; `scene_path` and `out` relative to the caller's working
+    directory (made absolute here: the worker processes run in that directory too)."""
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
+    scene_path, out = os.path.abspath(scene_path), os.path.abspath(out)
     vary = parse_vary(vary_items)
     base = load_scene(scene_path, extra_sets)           # validates the scene and the keys
     combos = combinations(vary)
@@ -104,18 +107,21 @@ def _shared_dead_load(scene_path, extra_sets, out, comm):
 
 def _pool(scene_path, runs, out, jobs):
     exe = [sys.executable, "-m", "coupling.cli", "run", scene_path]
+    # the workers run in the caller's directory (relative paths in --set mean the same as
+    # for a single `rockfall run`); the project root goes on their import path
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     pending = list(runs)
     active = {}
     results = {}
     env = dict(os.environ, OMP_NUM_THREADS="1")
+    env["PYTHONPATH"] = os.pathsep.join([root] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p])
     while pending or active:
         while pending and len(active) < jobs:
             i, c, sets = pending.pop(0)
             d = os.path.join(out, f"run_{i}")
             cmd = exe + ["--out", d] + sum((["--set", s] for s in sets + ["output.progress=false"]), [])
             log = open(os.path.join(out, f"run_{i}.log"), "w")
-            active[i] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=root, env=env), log, d)
+            active[i] = (subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT, cwd=os.getcwd(), env=env), log, d)
         time.sleep(0.2)
         for i in list(active):
             p, log, d = active[i]
