@@ -840,6 +840,10 @@ class SlidingCable:
     ``elastic_energy_released`` accumulates ``W(x, L_old) - W(x, L_new) >= 0`` of each
     return mapping for comparison; it exceeds the friction work by the elastic
     "overshoot" of the trial state, an O(dt) effect that the leapfrog work does not see.
+    The strain energy depends on the friction state, and a state belongs to the positions
+    it was mapped at: after ``update(x_{n+1})`` the energy of ``x_n`` is
+    ``strain_energy(x_n, previous=True)`` and the friction work up to ``t_n`` is
+    ``dissipated_energy - last_friction_work`` (what `Structure.energies` reports).
 
     **Use in an explicit central-difference step** (``u_n`` known)::
 

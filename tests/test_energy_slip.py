@@ -56,8 +56,9 @@ def chain_energy(N, l):
     return A * (l / lam) * S * S / (2 * E)
 
 
-def analytic_strain_energy(s, cab):
-    """Terminal-velocity capstan tensions, chain by chain, and their elastic energy [J]."""
+def analytic_strain_energy(s, x):
+    """Terminal-velocity capstan tensions, chain by chain, and their elastic energy [J] at
+    positions x (one segment per chain here)."""
     X = s.state.X
     d = np.diff(X, axis=0)
     d /= np.linalg.norm(d, axis=1)[:, None]
@@ -69,8 +70,7 @@ def analytic_strain_energy(s, cab):
     v = (F_A - R * F_B) / (ALPHA * (mA + R * mB))
     NB = F_B + mB * ALPHA * v
     Nc = NB * np.concatenate([np.cumprod(r[::-1])[::-1], [1.0]])
-    x = X + s.displacement()
-    lc = np.linalg.norm(np.diff(x, axis=0), axis=1)     # one segment per chain here
+    lc = np.linalg.norm(np.diff(x, axis=0), axis=1)
     return sum(chain_energy(N, l) for N, l in zip(Nc, lc)), v, Nc
 
 
@@ -84,13 +84,14 @@ def test_slipping_capstan_strain_energy_and_balance(safety):
         e = s.energies()
         totals.append(e["total"])
         works.append(e["external_work"])
-    W_exact, v, Nc = analytic_strain_energy(s, cab)
+    x_n = s.state.X + s.displacement() - dt * s.state.v.reshape(-1, 3)   # energies: t_n
+    W_exact, v, Nc = analytic_strain_energy(s, x_n)
     # the rope really slips (~0.22 m through every node), at the terminal velocity, with the
     # capstan tensions; 2e-4: the elastic end-mass oscillation excited by the sudden loads has
     # decayed to e^(-alpha t / 2) ~ 5e-5 of the load
     assert np.all(np.abs(cab.cable.slipped_material) > 0.2)
     assert -s.state.v[0] == pytest.approx(v, rel=2e-4)
-    cab.pull_displacement()
+    cab.pull_displacement()                        # u_n+1 with its committed state
     assert cab.tension() == pytest.approx(Nc, rel=2e-4)
     # the strain energy reported for t_n is that of the rope's state at t_n (not the O(dt^2)
     # mix of u_n with the friction state of u_n+1: 3-7 x too large here); quadratic in the
