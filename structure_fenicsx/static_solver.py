@@ -35,8 +35,16 @@ import dolfinx.fem.petsc  # noqa: F401  (assemble_matrix, create_matrix)
 from .dynamic_relaxation import residual_max
 
 
+class StaticSolveError(RuntimeError):
+    """The static solve found no equilibrium (message says what was tried)."""
+
+
+def is_cable(component):
+    return hasattr(component, "cable") and hasattr(component, "path")
+
+
 def has_tangent(component):
-    return hasattr(component, "_force_ufl") and hasattr(component, "V")
+    return (hasattr(component, "_force_ufl") and hasattr(component, "V")) or is_cable(component)
 
 
 def tangent_form(component):
@@ -65,6 +73,41 @@ def _map_matrix(component, state):
     return P
 
 
+class _UflTangent:
+    """K_c = d(force form)/du on the component's mesh, mapped to global dofs by P^T K_c P."""
+
+    def __init__(self, component, state):
+        self.c = component
+        self.form = tangent_form(component)
+        self.Kc = fem.petsc.create_matrix(self.form)
+        self.P = _map_matrix(component, state)
+        self.mat = None
+
+    def assemble(self):
+        self.c.pull_displacement()
+        K = self.Kc
+        K.zeroEntries()
+        fem.petsc.assemble_matrix(K, self.form)
+        K.assemble()
+        if self.mat is None:
+            self.mat = K.PtAP(self.P)
+        else:
+            K.PtAP(self.P, result=self.mat)
+        return self.mat
+
+    def destroy(self):
+        for o in (self.Kc, self.P, self.mat):
+            if o is not None:
+                o.destroy()
+
+
+# SNES converged reasons used by the convergence test (PETSc's SNESConvergedReason values)
+_CONVERGED_FNORM_ABS = 2
+_CONVERGED_SNORM = 4
+_DIVERGED_FNORM_NAN = -4
+_DIVERGED_MAX_IT = -5
+
+
 class StaticSolver:
     """Newton solver bound to one finalized structure; `solve()` may be called repeatedly
     (e.g. in load steps of a quasi-static study: change loads, solve again)."""
@@ -74,22 +117,27 @@ class StaticSolver:
             raise ValueError("static solve: call structure.finalize() first")
         bad = [c.name for c in structure.components if not has_tangent(c)]
         if bad:
-            raise NotImplementedError(f"static solve: component(s) {bad} provide no UFL tangent; "
+            raise NotImplementedError(f"static solve: component(s) {bad} provide no tangent; "
                                       "use dynamic_relaxation.relax for this structure")
         self.s = structure
         st = structure.state
         self.comm = st.comm
         self.comps = list(structure.components)
-        self.forms = [tangent_form(c) for c in self.comps]
-        self.Kc = [fem.petsc.create_matrix(a) for a in self.forms]
-        self.P = [_map_matrix(c, st) for c in self.comps]
-        self.Kg = [None] * len(self.comps)
+        self.tangents = []
+        for c in self.comps:
+            if is_cable(c):
+                from .sliding_cable_tangent import CableTangentMatrix
+                self.tangents.append(CableTangentMatrix(c, st))
+            else:
+                self.tangents.append(_UflTangent(c, st))
         self.J = None
         lo = st.node_range[0]
         self.fixed_rows = (3 * lo + np.nonzero(~structure.free)[0]).astype(PETSc.IntType)
         self.fixed_local = ~structure.free
         self.x = st.vec("u").duplicate()
         self.F = st.vec("u").duplicate()
+        self.load_factor = 1.0
+        self.shift = 0.0                   # regularisation: J + shift * m on free dofs
         self._assemble_tangent()          # builds J with its final pattern
         snes = PETSc.SNES().create(self.comm)
         prefix = f"rockfall_static_{id(self)}_"
@@ -109,43 +157,45 @@ class StaticSolver:
         snes.setFunction(self._residual, self.F)
         snes.setJacobian(self._jacobian, self.J, self.J)
         snes.setFromOptions()
+        snes.setConvergenceTest(self._converged)
         self._prefix, self._keys = prefix, list(defaults)
         self.snes = snes
+        self.ksp = None
+        self.history = []
 
     # -- callbacks --------------------------------------------------------------------------
     def _set_u(self, x):
         self.s.state.u[:] = x.getArray(readonly=True)
 
-    def _residual(self, snes, x, F):
+    def _residual_array(self):
         s, st = self.s, self.s.state
-        self._set_u(x)
         s.internal_force()
-        r = st.f_int - s.f_grav - s.f_load - st.f_ext
+        r = st.f_int - self.load_factor * (s.f_grav + s.f_load + st.f_ext)
         r[self.fixed_local] = st.u[self.fixed_local] - self.u_held
-        F.getArray()[:] = r
+        return r
+
+    def _residual(self, snes, x, F):
+        self._set_u(x)
+        F.getArray()[:] = self._residual_array()
 
     def _assemble_tangent(self):
-        for i, (c, a, K) in enumerate(zip(self.comps, self.forms, self.Kc)):
-            c.pull_displacement()
-            K.zeroEntries()
-            fem.petsc.assemble_matrix(K, a)
-            K.assemble()
-            if self.Kg[i] is None:
-                self.Kg[i] = K.PtAP(self.P[i])
-            else:
-                K.PtAP(self.P[i], result=self.Kg[i])
+        mats = [t.assemble() for t in self.tangents]
         if self.J is None:
-            J = self.Kg[0].duplicate(copy=True)
+            J = mats[0].duplicate(copy=True)
             J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
             J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
-            for Kg in self.Kg[1:]:
+            for Kg in mats[1:]:
                 J.axpy(1.0, Kg, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
             J.shift(0.0)                   # a diagonal entry in every row (held-dof rows)
             self.J = J
+            self._diag = self.x.duplicate()
         else:
             self.J.zeroEntries()
-            for Kg in self.Kg:
+            for Kg in mats:
                 self.J.axpy(1.0, Kg, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
+        if self.shift > 0.0:
+            self._diag.getArray()[:] = np.where(self.fixed_local, 0.0, self.shift * self._m_reg)
+            self.J.setDiagonal(self._diag, addv=PETSc.InsertMode.ADD_VALUES)
         self.J.zeroRowsColumns(self.fixed_rows, diag=1.0)
         self.J.assemble()
 
@@ -153,40 +203,261 @@ class StaticSolver:
         self._set_u(x)
         self._assemble_tangent()
 
-    # -- solve ------------------------------------------------------------------------------
-    def solve(self, tol=1e-10, max_it=50, atol=0.0):
-        """Newton from the current displacement; returns (converged, iterations, residual [N])."""
+    def _converged(self, snes, it, norms):
+        """||R||_2 <= target [N]; or, at round-off: a Newton update below 64 eps of the
+        position scale with ||R|| already below sqrt(eps) of the force scale (the residual
+        cannot drop further in floating point: stiff members turn position round-off into
+        forces above any load-relative target)."""
+        xnorm, ynorm, fnorm = norms
+        if not np.isfinite(fnorm):
+            return _DIVERGED_FNORM_NAN
+        if fnorm <= self._target:
+            return _CONVERGED_FNORM_ABS
+        if it > 0 and ynorm <= self._step_floor and fnorm <= self._roundoff_cap:
+            return _CONVERGED_SNORM
+        if it >= self._max_it:
+            return _DIVERGED_MAX_IT
+        return 0
+
+    # -- scales -----------------------------------------------------------------------------
+    def _scales(self, tol, atol):
         s, st = self.s, self.s.state
-        if not (tol >= 0 and atol >= 0 and max_it >= 1):
-            raise ValueError("static solve: tol, atol must be >= 0 and max_it >= 1")
-        f_app = np.where(s.free, s.f_grav + s.f_load + st.f_ext, 0.0)
+        f_app = np.where(s.free, self.load_factor * (s.f_grav + s.f_load + st.f_ext), 0.0)
         f_scale = np.sqrt(self.comm.allreduce(float(f_app @ f_app), op=MPI.SUM))
+        s.internal_force()
+        fi = float(st.f_int @ st.f_int)
+        fint_scale = np.sqrt(self.comm.allreduce(fi, op=MPI.SUM))
+        lo, hi = st.node_range
+        x = st.X[lo:hi].ravel() + st.u
+        x_scale = np.sqrt(self.comm.allreduce(float(x @ x), op=MPI.SUM))
+        self._target = max(tol * f_scale, atol)
+        self._step_floor = 64.0 * np.finfo(float).eps * max(x_scale, 1e-300)
+        self._roundoff_cap = np.sqrt(np.finfo(float).eps) * max(f_scale, fint_scale, atol)
+        return f_scale
+
+    # -- solve ------------------------------------------------------------------------------
+    def newton(self, tol=1e-10, max_it=50, atol=0.0):
+        """Newton (SNES) from the current displacement at the current friction state and load
+        factor; PETSc errors (a singular tangent) count as a failure. Returns (converged,
+        iterations)."""
+        st = self.s.state
+        self._max_it = int(max_it)
+        self._scales(tol, atol)
         self.u_held = st.u[self.fixed_local].copy()
-        self.snes.setTolerances(rtol=0.0, atol=max(tol * f_scale, atol), stol=0.0, max_it=int(max_it))
+        self.snes.setTolerances(rtol=0.0, atol=self._target, stol=0.0, max_it=int(max_it))
         u0 = st.u.copy()
         tries = ["l2", "bt"] if self.linesearch == "auto" else [self.linesearch]
         its = 0
+        self.converged_reason = 0
         for ls in tries:
             PETSc.Options()[self._prefix + "snes_linesearch_type"] = ls   # petsc4py 3.18: no getLineSearch
             self.snes.setFromOptions()
+            self.snes.setConvergenceTest(self._converged)
             self.x.getArray()[:] = u0
-            self.snes.solve(None, self.x)
+            try:
+                self.snes.solve(None, self.x)
+                self.converged_reason = self.snes.getConvergedReason()
+            except PETSc.Error:
+                self.converged_reason = -100      # e.g. MUMPS: singular tangent (slack members)
             its += self.snes.getIterationNumber()
-            self.converged_reason = self.snes.getConvergedReason()
             if self.converged_reason > 0:
                 break
-        self._set_u(self.x)
+        if self.converged_reason > 0:
+            self._set_u(self.x)
+        else:
+            st.u[:] = u0
+        return self.converged_reason > 0, its
+
+    def regularised(self, tol=1e-10, max_it=400, atol=0.0):
+        """Pseudo-transient continuation from the current displacement: Newton steps on
+        (K + a M) du = -R, M the lumped masses, a [1/s^2] starting at the tangent's largest
+        diagonal over the largest mass (a step that starts like a stiff explicit one) and
+        divided by 2 after a step that lowered ||R|| (it tends to a pure Newton step,
+        quadratic convergence), times 4 after a rejected step (non-finite or ||R|| up more
+        than 100x). A slack or unstressed start (zero tangent) is no problem: the term a M
+        keeps the system regular. The equilibrium R = 0 is not changed by a. Returns
+        (converged, iterations)."""
+        s, st = self.s, self.s.state
+        self._max_it = int(max_it)
+        self._scales(tol, atol)
+        self.u_held = st.u[self.fixed_local].copy()
+        m = np.where(st.m > 0, st.m, 0.0)
+        mmax = self.comm.allreduce(float(m.max(initial=0.0)), op=MPI.MAX)
+        self._m_reg = np.maximum(m, 1e-6 * mmax) if mmax > 0 else np.ones_like(m)
+        if self.ksp is None:
+            self.ksp = PETSc.KSP().create(self.comm)
+            self.ksp.setType("preonly")
+            pc = self.ksp.getPC()
+            pc.setType("lu")
+            if "mumps" in _solver_packages():
+                pc.setFactorSolverType("mumps")
+        self.shift = 0.0
+        self._assemble_tangent()
+        dmax = self.comm.allreduce(float(np.abs(self.J.getDiagonal().getArray()[~self.fixed_local]).max(initial=0.0)), op=MPI.MAX)
+        a = max(dmax, 1.0) / max(mmax, 1e-300)
+        r = self._residual_array()
+        rn = self._norm(r)
+        du = self.x.duplicate()
+        rhs = self.x.duplicate()
+        try:
+            for k in range(1, max_it + 1):
+                self.shift = a
+                self._assemble_tangent()
+                self.ksp.setOperators(self.J)
+                rhs.getArray()[:] = -r
+                try:
+                    self.ksp.solve(rhs, du)
+                    ok = self.ksp.getConvergedReason() >= 0
+                except PETSc.Error:
+                    ok = False
+                step = du.getArray(readonly=True).copy() if ok else None
+                if ok and np.all(np.isfinite(step)):
+                    u_old = st.u.copy()
+                    st.u += step
+                    r_new = self._residual_array()
+                    rn_new = self._norm(r_new)
+                    if np.isfinite(rn_new) and rn_new <= 100.0 * rn:
+                        snorm = self._norm(step)
+                        r, rn_prev, rn = r_new, rn, rn_new
+                        self.history.append((a, rn))
+                        if rn <= self._target or (snorm <= self._step_floor and rn <= self._roundoff_cap):
+                            return True, k
+                        a = a * 0.5 if rn < rn_prev else a
+                        if a < 1e-14 * max(dmax, 1.0) / max(mmax, 1e-300):
+                            a = 0.0 if rn < 1e-3 * max(self._roundoff_cap, self._target) else a
+                        continue
+                    st.u[:] = u_old
+                a = 4.0 * a if a > 0 else max(dmax, 1.0) / max(mmax, 1e-300) * 1e-12
+                if a > 1e30:
+                    break
+            return False, max_it
+        finally:
+            self.shift = 0.0
+            du.destroy()
+            rhs.destroy()
+
+    def _norm(self, r):
+        return float(np.sqrt(self.comm.allreduce(float(r @ r), op=MPI.SUM)))
+
+    def _equilibrium(self, tol, max_it, atol):
+        ok, its = self.newton(tol=tol, max_it=max_it, atol=atol)
+        if ok:
+            return True, its, "newton"
+        ok, its2 = self.regularised(tol=tol, max_it=8 * max_it, atol=atol)
+        return ok, its + its2, "regularised"
+
+    def _friction_cables(self):
+        return [c for c in self.comps if is_cable(c) and c.cable.n_chains > 1]
+
+    def _get_L(self, cables):
+        return np.concatenate([c.cable.chain_unstretched_lengths for c in cables])
+
+    def _set_L(self, cables, L):
+        i = 0
+        for c in cables:
+            n = c.cable.n_chains
+            state = c.cable.get_state()
+            state["Lc"] = L[i:i + n]
+            c.cable.set_state(state)
+            i += n
+
+    def _return_map(self, cables):
+        for c in cables:
+            c.after_step(0.0)
+        return self._get_L(cables)
+
+    def _friction_equilibrium(self, tol, max_it, atol, friction_tol, max_iterations, depth=5):
+        """Equilibrium together with the cables' stick/slip state: the fixed point L = G(L) of
+        G = (equilibrium at chain lengths L, then the cables' return mapping at those
+        positions), accelerated by Anderson mixing over the last `depth` iterates (the map is
+        smooth and contracting but slowly: each return mapping only removes the tension jump
+        the last equilibrium left, and the next equilibrium rebuilds part of it). Mixing
+        conserves each cable's rope (the weights sum to one). Returns (converged, iterations,
+        friction iterations, methods)."""
+        cables = self._friction_cables()
+        its, methods = 0, []
+        ok, n, how = self._equilibrium(tol, max_it, atol)
+        its += n
+        methods.append(how)
+        if not ok or not cables:
+            return ok, its, 0, methods
+        Lscale = max(c.cable.L for c in cables)
+        L = self._get_L(cables)
+        Gs, Fs = [], []
+        for k in range(1, max_iterations + 1):
+            G = self._return_map(cables)
+            f = G - L
+            if np.abs(f).max() <= friction_tol * Lscale:
+                ok, n, how = self._equilibrium(tol, max_it, atol)    # at the committed state
+                return ok, its + n, k - 1, methods + [how]
+            Gs.append(G.copy())
+            Fs.append(f.copy())
+            Gs, Fs = Gs[-(depth + 1):], Fs[-(depth + 1):]
+            L_new = G
+            if len(Fs) > 1:
+                dF = np.array([Fs[i + 1] - Fs[i] for i in range(len(Fs) - 1)]).T
+                dG = np.array([Gs[i + 1] - Gs[i] for i in range(len(Gs) - 1)]).T
+                gamma = np.linalg.lstsq(dF, f, rcond=None)[0]
+                cand = G - dG @ gamma
+                if np.all(cand > 0.0) and np.all(np.isfinite(cand)):
+                    L_new = cand
+            self._set_L(cables, L_new)
+            L = L_new
+            ok, n, how = self._equilibrium(tol, max_it, atol)
+            its += n
+            methods.append(how)
+            if not ok:
+                return False, its, k, methods
+        return False, its, max_iterations, methods
+
+    def solve(self, tol=1e-10, max_it=50, atol=0.0, load_steps=1, friction_tol=1e-12,
+              max_friction_iterations=200):
+        """Equilibrium from the current displacement; returns (converged, iterations,
+        residual [N]).
+
+        Loads (gravity, point loads, f_ext) are applied in `load_steps` equal increments of
+        the load factor; at each, Newton (SNES) at the committed friction state, falling back
+        to `regularised` (pseudo-transient continuation) when Newton fails (e.g. a singular
+        tangent of an unstressed start); with sliding cables with friction, the friction
+        state is then brought to the fixed point of the return mapping
+        (`_friction_equilibrium`: no chain length changes by more than friction_tol x the
+        cable length). `self.info` records methods and counts."""
+        s, st = self.s, self.s.state
+        if not (tol >= 0 and atol >= 0 and max_it >= 1 and load_steps >= 1):
+            raise ValueError("static solve: tol, atol must be >= 0, max_it, load_steps >= 1")
+        its = fric_its = 0
+        methods = []
+        ok = True
+        done = 0
+        for k in range(1, int(load_steps) + 1):
+            self.load_factor = k / float(load_steps)
+            ok, n, nf, how = self._friction_equilibrium(tol, max_it, atol, friction_tol,
+                                                        max_friction_iterations)
+            its += n
+            fric_its += nf
+            methods += how
+            if not ok:
+                break
+            done = k
+        self.load_factor = 1.0
         st.v[:] = 0.0
         s._started = False
-        return bool(self.converged_reason > 0), int(its), residual_max(s)
+        self.info = {"load_steps": int(load_steps), "iterations": int(its),
+                     "friction_iterations": int(fric_its),
+                     "regularised": "regularised" in methods,
+                     "reached_load_factor": done / float(load_steps)}
+        self.converged_reason = 1 if ok else -1
+        return bool(ok), int(its), residual_max(s)
 
     def destroy(self):
         opts = PETSc.Options()
         for k in self._keys:
             opts.delValue(self._prefix + k)
-        for obj in [self.snes, self.J, self.x, self.F] + self.Kc + self.P + self.Kg:
+        for obj in [self.snes, self.J, self.x, self.F, self.ksp, getattr(self, "_diag", None)]:
             if obj is not None:
                 obj.destroy()
+        for t in self.tangents:
+            t.destroy()
 
 
 def _solver_packages():
@@ -202,7 +473,8 @@ def _solver_packages():
         return ()
 
 
-def solve(structure, tol=1e-10, max_it=50, atol=0.0, linesearch="auto", options=None):
+def solve(structure, tol=1e-10, max_it=50, atol=0.0, linesearch="auto", options=None,
+          load_steps=1):
     """One static solve of a finalized structure from its current displacement.
 
     Returns (converged, iterations, residual [N]); the equilibrium is left in
@@ -212,6 +484,6 @@ def solve(structure, tol=1e-10, max_it=50, atol=0.0, linesearch="auto", options=
     (without prefix), e.g. {"snes_monitor": ""}. Collective."""
     solver = StaticSolver(structure, linesearch=linesearch, options=options)
     try:
-        return solver.solve(tol=tol, max_it=max_it, atol=atol)
+        return solver.solve(tol=tol, max_it=max_it, atol=atol, load_steps=load_steps)
     finally:
         solver.destroy()
