@@ -242,6 +242,8 @@ class Simulation:
             except (ValueError, KeyError) as e:
                 raise SceneError(f"{sc['_file']}: [structure].initial_state: {e}") from None
             info = {"initial_state": path}
+        elif st["relax"] and st["dead_load"] != "relax" and self._static_dead_load() is not None:
+            info = self._dead_load_info
         elif st["relax"]:
             from structure_fenicsx.dynamic_relaxation import relax, residual_max
             safety = sc["time"]["safety"]
@@ -267,9 +269,22 @@ class Simulation:
             if self.rank == 0:
                 print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, "
                       f"support reactions {np.linalg.norm(R):.6g} N vs weight {info['weight_N']:.6g} N")
+        if info is not None and st["relax"] and "method" not in info and "initial_state" not in info:
+            from .static_dead_load import equilibrium_signature
+            info.update(method="relax", **equilibrium_signature(self))
+            if getattr(self, "_static_failure", None):
+                info["static_failure"] = self._static_failure
         if self.interface is not None:
             x, v = self.interface.pull()
             self.dem.set_triangle_nodes(x, v, self.net_set)
+        return info
+
+    def _static_dead_load(self):
+        """The dead load by the static solve (structure.dead_load = "static" or "auto"); None
+        when "auto" falls back to relaxation (the state is reset to the reference)."""
+        from .static_dead_load import static_dead_load
+        info = static_dead_load(self)
+        self._dead_load_info = info
         return info
 
     # -- run ----------------------------------------------------------------------------

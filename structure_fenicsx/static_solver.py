@@ -162,6 +162,7 @@ class StaticSolver:
         self.snes = snes
         self.ksp = None
         self.history = []
+        self.calls = []
 
     # -- callbacks --------------------------------------------------------------------------
     def _set_u(self, x):
@@ -186,9 +187,12 @@ class StaticSolver:
             J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
             for Kg in mats[1:]:
                 J.axpy(1.0, Kg, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            J.shift(0.0)                   # a diagonal entry in every row (held-dof rows)
-            self.J = J
             self._diag = self.x.duplicate()
+            self._diag.set(0.0)
+            J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)   # axpy rebuilt J
+            J.setDiagonal(self._diag, addv=PETSc.InsertMode.ADD_VALUES)   # a diagonal entry
+            J.assemble()                                                   # in every row
+            self.J = J
         else:
             self.J.zeroEntries()
             for Kg in mats:
@@ -231,6 +235,7 @@ class StaticSolver:
         x = st.X[lo:hi].ravel() + st.u
         x_scale = np.sqrt(self.comm.allreduce(float(x @ x), op=MPI.SUM))
         self._target = max(tol * f_scale, atol)
+        self._f_scale = f_scale
         self._step_floor = 64.0 * np.finfo(float).eps * max(x_scale, 1e-300)
         self._roundoff_cap = np.sqrt(np.finfo(float).eps) * max(f_scale, fint_scale, atol)
         return f_scale
@@ -274,7 +279,7 @@ class StaticSolver:
         diagonal over the largest mass (a step that starts like a stiff explicit one) and
         divided by 2 after a step that lowered ||R|| (it tends to a pure Newton step,
         quadratic convergence), times 4 after a rejected step (non-finite or ||R|| up more
-        than 100x). A slack or unstressed start (zero tangent) is no problem: the term a M
+        than 100x above the lowest so far). A slack or unstressed start (zero tangent) is no problem: the term a M
         keeps the system regular. The equilibrium R = 0 is not changed by a. Returns
         (converged, iterations)."""
         s, st = self.s, self.s.state
@@ -294,9 +299,12 @@ class StaticSolver:
         self.shift = 0.0
         self._assemble_tangent()
         dmax = self.comm.allreduce(float(np.abs(self.J.getDiagonal().getArray()[~self.fixed_local]).max(initial=0.0)), op=MPI.MAX)
-        a = max(dmax, 1.0) / max(mmax, 1e-300)
         r = self._residual_array()
         rn = self._norm(r)
+        # near an equilibrium (a restart: after a friction update) start near a Newton step
+        closeness = min(1.0, max(rn / max(self._f_scale, 1e-300), 1e-8))
+        a = max(dmax, 1.0) / max(mmax, 1e-300) * closeness
+        rn_min = rn
         du = self.x.duplicate()
         rhs = self.x.duplicate()
         try:
@@ -316,13 +324,14 @@ class StaticSolver:
                     st.u += step
                     r_new = self._residual_array()
                     rn_new = self._norm(r_new)
-                    if np.isfinite(rn_new) and rn_new <= 100.0 * rn:
+                    if np.isfinite(rn_new) and rn_new <= 100.0 * rn_min:
                         snorm = self._norm(step)
                         r, rn_prev, rn = r_new, rn, rn_new
+                        rn_min = min(rn_min, rn)
                         self.history.append((a, rn))
                         if rn <= self._target or (snorm <= self._step_floor and rn <= self._roundoff_cap):
                             return True, k
-                        a = a * 0.5 if rn < rn_prev else a
+                        a = a * (0.1 if rn < 0.5 * rn_prev else 0.5) if rn < rn_prev else a
                         if a < 1e-14 * max(dmax, 1.0) / max(mmax, 1e-300):
                             a = 0.0 if rn < 1e-3 * max(self._roundoff_cap, self._target) else a
                         continue
@@ -342,8 +351,10 @@ class StaticSolver:
     def _equilibrium(self, tol, max_it, atol):
         ok, its = self.newton(tol=tol, max_it=max_it, atol=atol)
         if ok:
+            self.calls.append(("newton", its))
             return True, its, "newton"
         ok, its2 = self.regularised(tol=tol, max_it=8 * max_it, atol=atol)
+        self.calls.append(("regularised", its, its2, ok))
         return ok, its + its2, "regularised"
 
     def _friction_cables(self):
@@ -410,7 +421,7 @@ class StaticSolver:
                 return False, its, k, methods
         return False, its, max_iterations, methods
 
-    def solve(self, tol=1e-10, max_it=50, atol=0.0, load_steps=1, friction_tol=1e-12,
+    def solve(self, tol=1e-10, max_it=50, atol=0.0, load_steps=1, friction_tol=1e-10,
               max_friction_iterations=200):
         """Equilibrium from the current displacement; returns (converged, iterations,
         residual [N]).

@@ -111,7 +111,7 @@ def test_rope_over_a_ring_with_friction(load_steps):
     (tension ratio far from 1); the two load paths end in different equilibria (friction)."""
     s, rope = ring_structure(ROPE["E"], mu=0.25, load=(3e4, -1e5, 0.0))
     solver = static_solver.StaticSolver(s)
-    ok, its, res = solver.solve(tol=1e-10, load_steps=load_steps)
+    ok, its, res = solver.solve(tol=1e-10, load_steps=load_steps, friction_tol=1e-12)
     assert ok and solver.info["friction_iterations"] >= 1
     solver.destroy()
     x = s.state.X + s.displacement()

@@ -1,0 +1,102 @@
+"""The dead-load equilibrium of a scene's structure by the static (Newton) solve.
+
+`structure.dead_load = "static"`: solve statically, an error (RunStopped) if that fails;
+`"auto"`: solve statically and fall back to dynamic relaxation with a message when it fails
+(the displacement and the cables' friction state are put back first). The result is reported
+in summary.json's `dead_load` (method, iterations, residual, potential energy, wall time).
+See docs/static.md.
+"""
+import os
+import time
+
+import numpy as np
+
+
+def potential_energy(structure):
+    """Strain energy + gravity potential - work of the point loads [J] at the current
+    displacement, measured from the reference state (collective)."""
+    st = structure.state
+    strain = 0.0
+    for c in structure.components:
+        c.pull_displacement()
+        strain += c.strain_energy()
+    grav = -st.sum(float(np.dot(structure.f_grav, st.u)))
+    load = -st.sum(float(np.dot(structure.f_load, st.u)))
+    return float(strain + grav + load)
+
+
+def equilibrium_signature(sim):
+    """Numbers that tell nearby equilibria apart: the potential energy [J] and the mean
+    out-of-plane (z) displacement of the net's nodes [m] (T092's two dead-load states differ
+    by the sign of the net's lower bow in z)."""
+    s = sim.structure
+    out = {"potential_energy_J": potential_energy(s)}
+    U = s.displacement()
+    net = sim.groups.get("net") if isinstance(sim.groups, dict) else None   # (kind, cells)
+    if net is not None and len(net[1]):
+        ids = np.unique(np.asarray(net[1]).ravel())
+        ids = ids[ids < len(U)]
+        out["net_mean_uz_m"] = float(U[ids, 2].mean())
+    out["max_displacement_m"] = float(np.linalg.norm(U, axis=1).max())
+    return out
+
+
+def _cable_states(s):
+    return {c.name: c.get_state() for c in s.components if hasattr(c, "cable")}
+
+
+def static_dead_load(sim):
+    """Run the static dead load on sim.structure; returns the info dict, or None when
+    dead_load = "auto" falls back to relaxation."""
+    from structure_fenicsx import static_solver
+    from .simulation import RunStopped
+    sc, s = sim.scene, sim.structure
+    st = sc["structure"]
+    mode = st["dead_load"]
+    t0 = time.perf_counter()
+    u0 = s.state.u.copy()
+    cables0 = _cable_states(s)
+    why = None
+    try:
+        solver = static_solver.StaticSolver(s)
+    except NotImplementedError as e:
+        solver, why = None, str(e)
+    if solver is not None:
+        try:
+            ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=50,
+                                        load_steps=st["static_load_steps"])
+            extra = dict(solver.info)
+        finally:
+            solver.destroy()
+        if not ok:
+            why = (f"no equilibrium after {its} iterations (residual {res:.3g} N, load factor "
+                   f"{extra['reached_load_factor']:.3g} reached)")
+    if why is not None:
+        s.state.u[:] = u0
+        for c in s.components:
+            if c.name in cables0:
+                c.set_state(cables0[c.name])
+        msg = f"static dead load failed: {why}"
+        if mode == "static":
+            raise RunStopped(msg + "; set structure.dead_load = \"relax\" or \"auto\"")
+        if sim.rank == 0:
+            print(msg + "; falling back to dynamic relaxation")
+        sim._static_failure = msg
+        return None
+    s.reset_clock()
+    if sim.out:
+        os.makedirs(sim.out, exist_ok=True)
+        s.save_state(os.path.join(sim.out, "deadload.npz"))
+    R = s.reactions()
+    weight = s.total_mass() * float(np.linalg.norm(s.gravity))
+    info = {"method": "static", "static_iterations": its,
+            "friction_iterations": extra["friction_iterations"],
+            "regularised": extra["regularised"], "load_steps": extra["load_steps"],
+            "residual_N": res, "wall_s": time.perf_counter() - t0,
+            "reaction_N": R.tolist(), "weight_N": weight}
+    info.update(equilibrium_signature(sim))
+    if sim.rank == 0:
+        print(f"dead-load equilibrium (static): {its} Newton iterations, "
+              f"{extra['friction_iterations']} friction updates, residual {res:.3g} N, "
+              f"potential energy {info['potential_energy_J']:.6g} J")
+    return info

@@ -1,0 +1,53 @@
+"""The dead load of the coarse T092 barrier by the static solve (structure.dead_load)."""
+import os
+
+import numpy as np
+import pytest
+
+from coupling.scene import SceneError, load_scene
+from coupling.simulation import Simulation
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+COARSE = ["barrier.mesh_size=1.0", "barrier.net_hanging_length=10.0", "time.end=0.01"]
+
+
+def dead_load(method, extra=()):
+    sc = load_scene(os.path.join(ROOT, "demos", "t092.toml"),
+                    COARSE + [f'structure.dead_load="{method}"'] + list(extra))
+    sim = Simulation(sc, out=None)
+    info = sim.prepare_structure()
+    return sim, info
+
+
+def test_static_dead_load_of_the_frictionless_barrier_is_an_equilibrium():
+    """Trusses without compression, the membrane and the sliding cable (frictionless here:
+    no path dependence) from the unstressed mesh: the supports carry the weight to 1e-6, no
+    free dof keeps more than 1e-6 of the largest nodal weight, the no-compression members
+    carry no compression, and the state lies below the reference in potential energy."""
+    sim, info = dead_load("static", ["sliding_cable.0.friction=0.0", "structure.static_tolerance=1e-8"])
+    s = sim.structure
+    assert info["method"] == "static"
+    R, W = np.asarray(info["reaction_N"]), info["weight_N"]
+    assert abs(np.linalg.norm(R) - W) <= 1e-6 * W
+    f_max = np.abs(s.f_grav).max()
+    assert info["residual_N"] <= 1e-6 * f_max
+    for c in s.components:
+        if getattr(c, "no_compression", False) and hasattr(c, "axial_force"):
+            assert c.axial_force().min() >= -1e-9 * max(1.0, c.axial_force().max())
+    assert np.isfinite(info["potential_energy_J"]) and info["potential_energy_J"] < 0.0
+    sim.destroy()
+
+
+def test_static_dead_load_with_friction():
+    """With the rope's friction (mu = 0.25): the stick/slip state is brought to its fixed
+    point (at least one friction update), and the supports carry the weight to 1e-6."""
+    sim, info = dead_load("static")
+    W = info["weight_N"]
+    assert info["method"] == "static" and info["friction_iterations"] >= 1
+    assert abs(np.linalg.norm(info["reaction_N"]) - W) <= 1e-6 * W
+    sim.destroy()
+
+
+def test_unknown_dead_load_method_is_a_scene_error():
+    with pytest.raises(SceneError, match="dead_load"):
+        load_scene(os.path.join(ROOT, "demos", "t092.toml"), ['structure.dead_load="newton"'])
