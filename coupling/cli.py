@@ -4,6 +4,7 @@
     rockfall convergence SCENE.toml [--param h|dt|spheres ...] [--levels N] [--out DIR] [--set ...]
     rockfall check SCENE.toml [--set KEY=VALUE ...]
     rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
+    rockfall static SCENE.toml [--out DIR] [--set KEY=VALUE ...]
 
 With no SCENE, `rockfall run` runs the embedded default scene. Every scene or input problem
 prints one line `rockfall: error: ...` and exits 2; a run stopped by a blow-up exits 3 after
@@ -110,6 +111,34 @@ def cmd_convergence(args):
     return 0
 
 
+def cmd_static(args):
+    """Static equilibrium of the scene's structure (no time integration, no time.end needed)."""
+    from .scene import load_scene
+    from .static_analysis import run_static
+    if args.scene is None:
+        return _err("static needs a SCENE")
+    scene = load_scene(args.scene, ["time.end=1.0"] + list(args.set or ()))
+    out = args.out or os.path.join("out", scene["scene"]["name"].replace(" ", "_") + "_static")
+    summary = run_static(scene, out)
+    if not summary["converged"]:
+        return _err(f"static analysis: no equilibrium after {summary['iterations']} iterations "
+                    f"(residual {summary['residual_N']:.3g} N, load factor "
+                    f"{summary['reached_load_factor']:.3g} reached); summary in {out}", 3)
+    print(f"static equilibrium: {summary['iterations']} iterations, residual "
+          f"{summary['residual_N']:.3g} N, max displacement {summary['max_displacement_m']:.4g} m, "
+          f"reactions {json.dumps([round(v, 6) for v in summary['reaction_N']])} N")
+    print(f"{'outputs':>10s}: {out}")
+    return 0
+
+
+def _add_static_parser(sub):
+    q = sub.add_parser("static", help="static equilibrium of a scene's structure under gravity and loads "
+                                      "(Newton; writes displacement, reactions, member forces)")
+    q.add_argument("scene", nargs="?", help="scene file (TOML)")
+    q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key")
+    q.add_argument("--out", help="output folder (default out/<scene name>_static)")
+
+
 def main(argv=None):
     logging.getLogger().setLevel(logging.WARNING)
     p = argparse.ArgumentParser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
@@ -139,11 +168,12 @@ def main(argv=None):
     q.add_argument("--levels", type=int, default=4, help="runs per ladder, the finest is the reference (default 4)")
     q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
     q.add_argument("--out", help="output folder (default out/convergence_<scene>)")
+    _add_static_parser(sub)
     args = p.parse_args(argv)
     from .scene import SceneError
     try:
         return {"run": cmd_run, "check": cmd_check, "sweep": cmd_sweep,
-                "convergence": cmd_convergence}[args.cmd](args)
+                "convergence": cmd_convergence, "static": cmd_static}[args.cmd](args)
     except SceneError as e:
         return _err(str(e))
     except (ValueError, OSError) as e:

@@ -242,7 +242,7 @@ class Simulation:
             except (ValueError, KeyError) as e:
                 raise SceneError(f"{sc['_file']}: [structure].initial_state: {e}") from None
             info = {"initial_state": path}
-        elif st["relax"] and st["dead_load"] != "relax" and self._static_dead_load() is not None:
+        elif st["relax"] and st["dead_load"] in ("static", "auto") and self._static_dead_load() is not None:
             info = self._dead_load_info
         elif st["relax"]:
             from structure_fenicsx.dynamic_relaxation import relax, residual_max
@@ -274,6 +274,9 @@ class Simulation:
             info.update(method="relax", **equilibrium_signature(self))
             if getattr(self, "_static_failure", None):
                 info["static_failure"] = self._static_failure
+            if st["dead_load"] == "polish":
+                from .static_dead_load import polish
+                polish(self, info)
         if self.interface is not None:
             x, v = self.interface.pull()
             self.dem.set_triangle_nodes(x, v, self.net_set)

@@ -2,7 +2,10 @@
 
 `structure.dead_load = "static"`: solve statically, an error (RunStopped) if that fails;
 `"auto"`: solve statically and fall back to dynamic relaxation with a message when it fails
-(the displacement and the cables' friction state are put back first). The result is reported
+(the displacement and the cables' friction state are put back first); `"polish"`: dynamic
+relaxation to `relax_tolerance`, then the static solve from the relaxed state (the same
+equilibrium as the relaxation, closed to the static tolerance; `polish_shift_m` says how far
+Newton moved the relaxed state). The result is reported
 in summary.json's `dead_load` (method, iterations, residual, potential energy, wall time).
 See docs/static.md.
 """
@@ -99,4 +102,44 @@ def static_dead_load(sim):
         print(f"dead-load equilibrium (static): {its} Newton iterations, "
               f"{extra['friction_iterations']} friction updates, residual {res:.3g} N, "
               f"potential energy {info['potential_energy_J']:.6g} J")
+    return info
+
+
+def polish(sim, info):
+    """After a relaxation: the static solve from the relaxed state (dead_load = "polish").
+    Updates `info` (method, iterations, residual, shift from the relaxed state, signature);
+    on failure the relaxed state is kept and the reason recorded."""
+    from structure_fenicsx import static_solver
+    s, st = sim.structure, sim.scene["structure"]
+    t0 = time.perf_counter()
+    U0 = s.displacement()
+    u0, cables0 = s.state.u.copy(), _cable_states(s)
+    solver = static_solver.StaticSolver(s)
+    try:
+        ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=50,
+                                    load_steps=1)
+        extra = dict(solver.info)
+    finally:
+        solver.destroy()
+    if not ok:
+        s.state.u[:] = u0
+        for c in s.components:
+            if c.name in cables0:
+                c.set_state(cables0[c.name])
+        info["static_failure"] = f"static polish failed after {its} iterations (residual {res:.3g} N); the relaxed state is kept"
+        if sim.rank == 0:
+            print("dead load: " + info["static_failure"])
+        return info
+    s.reset_clock()
+    if sim.out:
+        s.save_state(os.path.join(sim.out, "deadload.npz"))
+    shift = float(np.linalg.norm(s.displacement() - U0, axis=1).max())
+    info.update(method="relax+static", static_iterations=its,
+                friction_iterations=extra["friction_iterations"], residual_N=res,
+                static_wall_s=time.perf_counter() - t0, polish_shift_m=shift,
+                reaction_N=s.reactions().tolist())
+    info.update(equilibrium_signature(sim))
+    if sim.rank == 0:
+        print(f"dead-load equilibrium polished (static): {its} Newton iterations, residual "
+              f"{res:.3g} N, moved the relaxed state by at most {shift:.3g} m")
     return info

@@ -51,3 +51,23 @@ def test_static_dead_load_with_friction():
 def test_unknown_dead_load_method_is_a_scene_error():
     with pytest.raises(SceneError, match="dead_load"):
         load_scene(os.path.join(ROOT, "demos", "t092.toml"), ['structure.dead_load="newton"'])
+
+
+def test_polished_dead_load_equals_the_tight_relaxation():
+    """Where both find the same equilibrium: relaxation to the scene's 1e-5 then the static
+    solve ("polish") lands on the state a 1e-9 relaxation reaches: displacements equal to
+    1e-6 m (measured ~2e-11 m), reactions = weight to 1e-6 for both. Frictionless rope (the
+    friction state would make the two paths differ at ~1e-6 m)."""
+    fr = ["sliding_cable.0.friction=0.0"]
+    a, ia = dead_load("polish", fr)
+    b, ib = dead_load("relax", fr + ["structure.relax_tolerance=1e-9"])
+    assert ia["method"] == "relax+static" and ib["method"] == "relax"
+    assert 0.0 < ia["polish_shift_m"] < 1e-3
+    Ua, Ub = a.structure.displacement(), b.structure.displacement()
+    assert np.abs(Ua).max() > 0.01
+    assert np.abs(Ua - Ub).max() <= 1e-6
+    for info in (ia, ib):
+        W = info["weight_N"]
+        assert abs(np.linalg.norm(info["reaction_N"]) - W) <= 1e-6 * W
+    a.destroy()
+    b.destroy()
