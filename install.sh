@@ -22,3 +22,19 @@ fi
 if ! .venv/bin/python -c "import coupling.cli" 2>/dev/null || [ pyproject.toml -nt .venv/.installed ]; then
   .venv/bin/pip install -q --no-build-isolation --no-deps -e . && touch .venv/.installed
 fi
+# Warm the caches once (Numba kernels: __pycache__; FFCx forms: ~/.cache/fenics), so that the
+# first run after installing starts as fast as later ones: one step of the small demo and of
+# T092 (its dead load off), plus the static solver's tangent forms on a small net.
+# ROCKFALL_NO_WARM=1 skips it.
+if [ -z "${ROCKFALL_NO_WARM:-}" ]; then
+  warm="$(mktemp -d)"
+  t0=$(date +%s.%N)
+  for scene in demos/sphere_on_net.toml demos/t092.toml; do
+    .venv/bin/rockfall run "$scene" --out "$warm/$(basename "$scene" .toml)" --set time.end=1e-9 \
+      --set output.plots=false --set output.xdmf=false --set structure.relax=false > /dev/null
+  done
+  sed '/^\[time\]/,/^dt = /d' demos/net_sag.toml > "$warm/net.toml"
+  .venv/bin/rockfall static "$warm/net.toml" --out "$warm/static" > /dev/null
+  rm -rf "$warm"
+  printf "install.sh: caches warmed in %.0f s\n" "$(echo "$(date +%s.%N) - $t0" | bc)"
+fi

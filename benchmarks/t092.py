@@ -4,7 +4,9 @@ relaxation timed apart.
 Run: .venv/bin/python benchmarks/t092.py [--set KEY=VALUE ...]
  or: mpirun -n 2 .venv/bin/python benchmarks/t092.py ... (the structure partitioned; rank 0 prints)
 Prints the run's figures and, last, one JSON line with wall_s, simulated_s, steps, triangles,
-spheres, dt, peak_rss_mb, final_position, relax_wall_s, energy_balance_error, machine, ranks.
+spheres, dt, peak_rss_mb, final_position, relax_wall_s (the dead load, whatever its method),
+dead_load_method (structure.dead_load: --set structure.dead_load="polish" etc.),
+dead_load_energy_J, energy_balance_error, machine, ranks.
 """
 import argparse
 import json
@@ -45,6 +47,8 @@ def main():
            "spheres": int(sim.dem.rocks[0][0].n_spheres), "dt": summary["dt"], "peak_rss_mb": round(rss, 1),
            "final_position": [round(v, 4) for v in summary["final_positions"]["T092"]],
            "relax_wall_s": round(relax_s, 2), "relax_steps": (info or {}).get("relax_steps"),
+           "dead_load_method": (info or {}).get("method"),
+           "dead_load_energy_J": (info or {}).get("potential_energy_J"),
            "setup_s": round(setup_s, 2), "energy_balance_error": round(summary["max_energy_balance_error"], 5),
            "overrides": a.set, "machine": machine(), "ranks": comm.size}
     sim.destroy()

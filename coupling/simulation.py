@@ -30,6 +30,7 @@ class RunStopped(RuntimeError):
 
 class Simulation:
     def __init__(self, scene, out=None, comm=None):
+        self._t_construct = time.perf_counter()     # summary.json setup_s counts from here
         from .build_structure import load_mesh
         self.scene = scene
         self.out = out
@@ -389,6 +390,7 @@ class Simulation:
         stop_step = None
         loop_wall0 = loop["wall"]
         t0 = time.perf_counter()
+        setup_s = t0 - self._t_construct            # construction to the first step (dead load included)
         step = start
         try:
             for step in range(start, self.n_steps):
@@ -484,6 +486,7 @@ class Simulation:
                    "stopped": stop, "dead_load": deadload, "restarts": loop["restarts"],
                    "checkpoint": os.path.join(ck_dir, ckpt.FILE) if ck_dir else None,
                    "coupling": self.strong.summary() if self.strong is not None else {"scheme": "weak"}}
+        summary["setup_s"] = setup_s
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()

@@ -15,6 +15,9 @@ import time
 import numpy as np
 
 
+MAX_IT = 100      # Newton iterations per solve (the regularised fall-back gets 8x as many)
+
+
 def potential_energy(structure):
     """Strain energy + gravity potential - work of the point loads [J] at the current
     displacement, measured from the reference state (collective)."""
@@ -66,7 +69,7 @@ def static_dead_load(sim):
         solver, why = None, str(e)
     if solver is not None:
         try:
-            ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=50,
+            ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=MAX_IT,
                                         load_steps=st["static_load_steps"])
             extra = dict(solver.info)
         finally:
@@ -116,8 +119,7 @@ def polish(sim, info):
     u0, cables0 = s.state.u.copy(), _cable_states(s)
     solver = static_solver.StaticSolver(s)
     try:
-        ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=50,
-                                    load_steps=1)
+        ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=MAX_IT, load_steps=1)
         extra = dict(solver.info)
     finally:
         solver.destroy()
