@@ -30,6 +30,7 @@ class RunStopped(RuntimeError):
 
 class Simulation:
     def __init__(self, scene, out=None, comm=None):
+        self._t_construct = time.perf_counter()     # summary.json setup_s counts from here
         from .build_structure import load_mesh
         self.scene = scene
         self.out = out
@@ -242,6 +243,8 @@ class Simulation:
             except (ValueError, KeyError) as e:
                 raise SceneError(f"{sc['_file']}: [structure].initial_state: {e}") from None
             info = {"initial_state": path}
+        elif st["relax"] and st["dead_load"] in ("static", "auto") and self._static_dead_load() is not None:
+            info = self._dead_load_info
         elif st["relax"]:
             from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax, residual_max
             safety = sc["time"]["safety"]
@@ -274,9 +277,25 @@ class Simulation:
                 print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, support "
                       f"reactions {np.linalg.norm(R):.6g} N balance the applied load (weight + point "
                       f"loads) {np.linalg.norm(load):.6g} N to {info['reaction_imbalance_N']:.3g} N")
+        if info is not None and st["relax"] and "method" not in info and "initial_state" not in info:
+            from .static_dead_load import equilibrium_signature
+            info.update(method="relax", **equilibrium_signature(self))
+            if getattr(self, "_static_failure", None):
+                info["static_failure"] = self._static_failure
+            if st["dead_load"] == "polish":
+                from .static_dead_load import polish
+                polish(self, info)
         if self.interface is not None:
             x, v = self.interface.pull()
             self.dem.set_triangle_nodes(x, v, self.net_set)
+        return info
+
+    def _static_dead_load(self):
+        """The dead load by the static solve (structure.dead_load = "static" or "auto"); None
+        when "auto" falls back to relaxation (the state is reset to the reference)."""
+        from .static_dead_load import static_dead_load
+        info = static_dead_load(self)
+        self._dead_load_info = info
         return info
 
     # -- run ----------------------------------------------------------------------------
@@ -378,6 +397,7 @@ class Simulation:
         stop_step = None
         loop_wall0 = loop["wall"]
         t0 = time.perf_counter()
+        setup_s = t0 - self._t_construct            # construction to the first step (dead load included)
         step = start
         try:
             for step in range(start, self.n_steps):
@@ -473,6 +493,7 @@ class Simulation:
                    "stopped": stop, "dead_load": deadload, "restarts": loop["restarts"],
                    "checkpoint": os.path.join(ck_dir, ckpt.FILE) if ck_dir else None,
                    "coupling": self.strong.summary() if self.strong is not None else {"scheme": "weak"}}
+        summary["setup_s"] = setup_s
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()
