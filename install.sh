@@ -28,7 +28,7 @@ fi
 # ROCKFALL_NO_WARM=1 skips it.
 if [ -z "${ROCKFALL_NO_WARM:-}" ]; then
   warm="$(mktemp -d)"
-  t0=$(date +%s.%N)
+  SECONDS=0
   for scene in demos/sphere_on_net.toml demos/t092.toml; do
     .venv/bin/rockfall run "$scene" --out "$warm/$(basename "$scene" .toml)" --set time.end=1e-9 \
       --set output.plots=false --set output.xdmf=false --set structure.relax=false > /dev/null
@@ -36,5 +36,5 @@ if [ -z "${ROCKFALL_NO_WARM:-}" ]; then
   sed '/^\[time\]/,/^dt = /d' demos/net_sag.toml > "$warm/net.toml"
   .venv/bin/rockfall static "$warm/net.toml" --out "$warm/static" > /dev/null
   rm -rf "$warm"
-  printf "install.sh: caches warmed in %.0f s\n" "$(echo "$(date +%s.%N) - $t0" | bc)"
+  echo "install.sh: caches warmed in ${SECONDS} s"
 fi
