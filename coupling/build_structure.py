@@ -7,8 +7,9 @@ import numpy as np
 from .scene import SceneError, resolve_path
 
 
-def load_mesh(scene):
-    """(X (N, 3), groups) of the scene's [mesh], or (None, {}) when it has none."""
+def load_mesh(scene, allow_code=False):
+    """(X (N, 3), groups) of the scene's [mesh], or (None, {}) when it has none. A gmsh script
+    as mesh.file runs only with allow_code=True (coupling.scene_code)."""
     m = scene["mesh"]
     if m is None:
         return None, {}
@@ -28,8 +29,12 @@ def load_mesh(scene):
     if m["generator"] == "barrier":
         return barrier_mesh(scene)
     path = resolve_path(scene, m["file"], "[mesh].file")
+    from .scene_code import code_in_scene, require_consent
+    script = [c for c in code_in_scene({**scene, "membrane": []}) if c[0] == "[mesh].file"]
+    if script:
+        require_consent(scene, "[mesh].file", path, allow_code)
     try:
-        return read_msh(path)
+        return read_msh(path, allow_script=bool(script))
     except ValueError as e:
         raise SceneError(f"{fname}: [mesh].file: {e}") from None
 
@@ -96,14 +101,21 @@ MR_KEYS = ("Ex", "Ey", "G", "nu_xy", "poisson_convention")
 _LOADED_LAW_FILES = set()
 
 
-def membrane_law(scene, m, where):
+def membrane_law(scene, m, where, allow_code=False):
     """Keyword arguments of Membrane for the entry's law (Münsch-Reinhardt from Ex.. or a named
-    law with law_params; a law_file registers user laws first)."""
+    law with law_params; a law_file registers user laws first, only with allow_code=True).
+    allow_code="skip" (rockfall check): the law_file is not run, and a law it would register
+    is stood in for by Münsch-Reinhardt with the entry's Ex.. (the law is not checked)."""
     from structure_fenicsx import material_laws
     fname = scene["_file"]
-    if m["law_file"]:
+    if m["law_file"] and allow_code == "skip":
+        if m["law"] not in material_laws.names("membrane"):
+            return {k: m[k] for k in MR_KEYS}
+    elif m["law_file"]:
         import os
+        from .scene_code import require_consent
         path = os.path.realpath(resolve_path(scene, m["law_file"], where + ".law_file"))
+        require_consent(scene, where + ".law_file", path, allow_code)
         if path not in _LOADED_LAW_FILES:
             try:
                 material_laws.load_file(path)
@@ -121,8 +133,9 @@ def membrane_law(scene, m, where):
     return {"law": m["law"], "law_params": dict(m["law_params"] or {})}
 
 
-def build_structure(scene, X, groups, comm):
-    """Structure with every declared component, support, mass and load (not finalized)."""
+def build_structure(scene, X, groups, comm, allow_code=False):
+    """Structure with every declared component, support, mass and load (not finalized);
+    allow_code: see membrane_law."""
     from structure_fenicsx.membrane import Membrane
     from structure_fenicsx.structure import Structure
     from structure_fenicsx.truss import Truss
@@ -139,7 +152,7 @@ def build_structure(scene, X, groups, comm):
             used[cells.ravel()] = True
             s.add(Membrane(cells, thickness=m["thickness"], density=m["density"], direction=m["direction"],
                            prestress=m["prestress"], name=m["name"], wrinkling=m["wrinkling"],
-                           **membrane_law(scene, m, f"[[membrane]] {i}")))
+                           **membrane_law(scene, m, f"[[membrane]] {i}", allow_code)))
         for i, t in enumerate(scene["truss"]):
             cells = group_cells(scene, groups, t["group"], "line", f"[[truss]] {i}.group")
             used[cells.ravel()] = True

@@ -1,9 +1,10 @@
 """Command-line entry point `rockfall` (contract: shared DESIGN.md section 3).
 
-    rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...] [--restart DIR]
+    rockfall run [SCENE.toml] [--out DIR] [--set KEY=VALUE ...] [--restart DIR] [--overwrite] [--allow-code]
     rockfall convergence SCENE.toml [--param h|dt|spheres ...] [--levels N] [--out DIR] [--set ...]
+                         [--overwrite] [--allow-code]
     rockfall check SCENE.toml [--set KEY=VALUE ...]
-    rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
+    rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N] [--overwrite] [--allow-code]
 
 With no SCENE, `rockfall run` runs the embedded default scene. Every scene or input problem
 prints one line `rockfall: error: ...` and exits 2; a run stopped by a blow-up exits 3 after
@@ -38,16 +39,34 @@ def _fmt(v):
 
 def cmd_check(args):
     from .simulation import Simulation
+    from .scene_code import code_in_scene, stood_in
     scene = _load(args)
-    sim = Simulation(scene, out=None)
+    code = code_in_scene(scene)
+    from mpi4py import MPI
+    for key, path, what in code if MPI.COMM_WORLD.rank == 0 else ():
+        print(f"not run by check: {key}: {path}, {what}; `run` needs --allow-code")
+    if any(key == "[mesh].file" for key, _, _ in code):
+        if MPI.COMM_WORLD.rank == 0:
+            print(f"scene: {scene['scene']['name']}  ({scene['_file']})")
+            print("mesh nodes: unknown (check does not run the gmsh script, and cannot count its nodes or "
+                  "check what is built on the mesh without running it)")
+        return 0
+    stand_in = stood_in(scene)
+    sim = Simulation(scene, out=None, allow_code="skip")
     d = sim.describe()
     if sim.rank == 0:
         print(f"scene: {d['scene']}  ({scene['_file']})")
         if "nodes" in d:
             print(f"mesh nodes: {d['nodes']}")
         for c in d["components"]:
-            rest = ", ".join(f"{k} {_fmt(v)}" for k, v in c.items() if k not in ("name", "kind") and v is not None)
+            rest = ", ".join(f"{k} {_fmt(v)}" for k, v in c.items() if k not in ("name", "kind") and v is not None
+                            and not (stand_in and k == "stable_dt"))
             print(f"  {c['kind']:<22s} {c['name']:<16s} {rest}")
+        if stand_in:
+            print(f"  stable steps and dt: not computed (they depend on the law {stand_in[0]!r} the law_file would "
+                  f"register; check stood in the default law to check the rest)")
+            sim.destroy()
+            return 0
         for k, v in d["limits"].items():
             print(f"  stable step {k:<30s} {_fmt(v)} s")
         if d.get("dem_dt_recommended"):
@@ -61,14 +80,17 @@ def cmd_check(args):
 
 def cmd_run(args):
     from .simulation import Simulation, RunStopped
+    from .outputs import default_folder
     scene = _load(args)
     restart = getattr(args, "restart", None)
     if restart and args.out and os.path.abspath(args.out) != os.path.abspath(restart):
         return _err(f"--restart {restart}: outputs continue in that folder; --out {args.out} differs")
-    out = restart or args.out or os.path.join("out", scene["scene"]["name"].replace(" ", "_"))
-    sim = Simulation(scene, out=out)
+    if restart and args.overwrite:
+        return _err(f"--restart {restart}: --overwrite would delete the run it continues; give one of them")
+    out = restart or args.out or default_folder(scene)
+    sim = Simulation(scene, out=out, allow_code=args.allow_code)
     try:
-        summary = sim.run(restart=restart, handle_signals=True)
+        summary = sim.run(restart=restart, handle_signals=True, overwrite=args.overwrite)
     except RunStopped as e:
         return _err(f"run stopped: {e}; outputs so far are in {out}", 3)
     finally:
@@ -88,7 +110,8 @@ def cmd_sweep(args):
         return _err("sweep needs at least one --vary KEY=V1,V2,...")
     scene = args.scene or DEFAULT_SCENE
     out = args.out or os.path.join("out", "sweep_" + os.path.splitext(os.path.basename(scene))[0])
-    results = sweep(scene, args.vary, out, jobs=args.jobs, extra_sets=args.set or ())
+    results = sweep(scene, args.vary, out, jobs=args.jobs, extra_sets=args.set or (),
+                    allow_code=args.allow_code, overwrite=args.overwrite)
     failed = [i for i, r in results.items() if "error" in r]
     return 3 if failed else 0
 
@@ -102,12 +125,22 @@ def cmd_convergence(args):
     from mpi4py import MPI
     try:
         study(args.scene, params, args.levels, out, args.set or (),
-              log=print if MPI.COMM_WORLD.rank == 0 else (lambda *a: None))
+              log=print if MPI.COMM_WORLD.rank == 0 else (lambda *a: None),
+              allow_code=args.allow_code, overwrite=args.overwrite)
     except RuntimeError as e:
         return _err(str(e), 3)
     if MPI.COMM_WORLD.rank == 0:
         print(f"outputs: {os.path.join(out, 'convergence.csv')}, {os.path.join(out, 'convergence.png')}")
     return 0
+
+
+def _code_flags(q):
+    q.add_argument("--allow-code", action="store_true",
+                   help="let the scene run its code: a [[membrane]] law_file (Python) or a gmsh script as "
+                        "mesh.file (see docs/security.md); without it such a scene is refused")
+    q.add_argument("--overwrite", action="store_true",
+                   help="delete the rockfall outputs already in the output folder first (else a non-empty "
+                        "folder is refused)")
 
 
 def main(argv=None):
@@ -123,14 +156,16 @@ def main(argv=None):
         if name == "run":
             q.add_argument("--out", help="output folder (default out/<scene name>)")
             q.add_argument("--restart", metavar="DIR",
-                           help="continue the run from DIR/checkpoint.pkl (outputs appended in DIR; "
+                           help="continue the run from DIR/checkpoint.npz (outputs appended in DIR; "
                                 "a later time.end extends it)")
+            _code_flags(q)
     q = sub.add_parser("sweep", help="a parameter study: every combination of the --vary values, in parallel")
     q.add_argument("scene", nargs="?", help="scene file (TOML; default: the embedded default)")
     q.add_argument("--vary", action="append", metavar="KEY=V1,V2,...", help="a key and its values, e.g. dem.friction=0.15,0.25,0.4")
     q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
     q.add_argument("--out", help="output folder (default out/sweep_<scene>)")
     q.add_argument("--jobs", type=int, help="parallel runs without MPI (default: the cores)")
+    _code_flags(q)
     q = sub.add_parser("convergence", help="refinement ladders (mesh size h, time step dt, spheres per rock): "
                                             "error against wall time and the observed order")
     q.add_argument("scene", nargs="?", help="scene file (TOML)")
@@ -139,6 +174,7 @@ def main(argv=None):
     q.add_argument("--levels", type=int, default=4, help="runs per ladder, the finest is the reference (default 4)")
     q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
     q.add_argument("--out", help="output folder (default out/convergence_<scene>)")
+    _code_flags(q)
     args = p.parse_args(argv)
     from .scene import SceneError
     try:

@@ -55,11 +55,15 @@ def _scene(path, overrides, edit=None):
     return validate(raw, str(path), base_dir=os.path.dirname(os.path.abspath(str(path))))
 
 
+# consent for the scene's code and for replacing old outputs: set by study() for its runs
+_POLICY = {"allow_code": False, "overwrite": False}
+
+
 def _run(scene, out, comm=None):
     from .simulation import Simulation
-    sim = Simulation(scene, out=out, comm=comm)
+    sim = Simulation(scene, out=out, comm=comm, allow_code=_POLICY["allow_code"])
     try:
-        s = sim.run(progress=False)
+        s = sim.run(progress=False, overwrite=_POLICY["overwrite"])
     finally:
         sim.destroy()
     return s
@@ -67,7 +71,7 @@ def _run(scene, out, comm=None):
 
 def _auto_dt(scene, comm=None):
     from .simulation import Simulation
-    sim = Simulation(scene, out=None, comm=comm)
+    sim = Simulation(scene, out=None, comm=comm, allow_code=_POLICY["allow_code"])
     try:
         return sim.dt
     finally:
@@ -188,9 +192,20 @@ def observed_order(hs, errs):
     return slope, pair
 
 
-def study(path, params=("dt", "h"), levels=3, out="out/convergence", sets=(), comm=None, log=print):
+def study(path, params=("dt", "h"), levels=3, out="out/convergence", sets=(), comm=None, log=print,
+          allow_code=False, overwrite=False):
     """Run the ladders; write convergence.csv / convergence.png in `out`; returns
-    {param: {"levels": [...], "orders": {quantity: (slope, last pairwise)}}}."""
+    {param: {"levels": [...], "orders": {quantity: (slope, last pairwise)}}}. allow_code,
+    overwrite: as for Simulation / Simulation.run, for every run."""
+    saved = dict(_POLICY)
+    _POLICY.update(allow_code=allow_code, overwrite=overwrite)
+    try:
+        return _study(path, params, levels, out, sets, comm, log)
+    finally:
+        _POLICY.update(saved)
+
+
+def _study(path, params, levels, out, sets, comm, log):
     from mpi4py import MPI
     comm = comm or MPI.COMM_WORLD
     rank0 = comm.rank == 0
@@ -209,7 +224,7 @@ def study(path, params=("dt", "h"), levels=3, out="out/convergence", sets=(), co
                 shared = []
                 if base["structure"] is not None and base["structure"]["relax"] and base["mesh"] is not None:
                     from .sweep import _shared_dead_load
-                    shared = _shared_dead_load(path, sets, out, comm)
+                    shared = _shared_dead_load(path, sets, out, comm, _POLICY["allow_code"])
             psets = sets + shared
         rungs = ladder(param, path, psets, levels, os.path.join(out, f"{param}_clusters"), comm)
         runs = []

@@ -6,12 +6,20 @@ velocity.png    v_z and v_y over time (Fig. 15)
 angular_velocity.png  the angular velocity components and magnitude (Fig. 14)
 rope_forces.png largest axial force per rope/post/cable component
 energy.png      energy terms and the balance error
+Each PNG is written atomically (coupling.atomic_files).
 """
 import os
 
 import numpy as np
 
+from .atomic_files import atomic_write
 from .outputs import read_csv
+
+
+def _save(fig, out, name):
+    """The figure as out/name, written atomically (temp file + rename)."""
+    with atomic_write(os.path.join(out, name), "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
 
 
 def free_fall(p0, v0, g, t):
@@ -44,21 +52,21 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
                 ax.plot(ff[keep, 2], ff[keep, 1], "--", label=f"{n} free fall")
             ax.set_xlabel("z [m]"); ax.set_ylabel("y [m]"); ax.set_aspect("equal", adjustable="datalim")
             ax.grid(True); ax.legend(); ax.set_title("rock path, side view")
-            fig.savefig(os.path.join(out, "trajectory.png"), dpi=110); plt.close(fig); made.append("trajectory.png")
+            _save(fig, out, "trajectory.png"); plt.close(fig); made.append("trajectory.png")
             fig, ax = plt.subplots(figsize=(7, 4))
             for n in names:
                 m = cols["rock"] == n
                 ax.plot(cols["t"][m], cols["vz"][m], label=f"{n} v_z")
                 ax.plot(cols["t"][m], cols["vy"][m], label=f"{n} v_y")
             ax.set_xlabel("t [s]"); ax.set_ylabel("velocity [m/s]"); ax.grid(True); ax.legend()
-            fig.savefig(os.path.join(out, "velocity.png"), dpi=110); plt.close(fig); made.append("velocity.png")
+            _save(fig, out, "velocity.png"); plt.close(fig); made.append("velocity.png")
             fig, ax = plt.subplots(figsize=(7, 4))
             for n in names:
                 m = cols["rock"] == n
                 for c in ("wx", "wy", "wz"):
                     ax.plot(cols["t"][m], cols[c][m], label=f"{n} {c}")
             ax.set_xlabel("t [s]"); ax.set_ylabel("angular velocity [rad/s]"); ax.grid(True); ax.legend()
-            fig.savefig(os.path.join(out, "angular_velocity.png"), dpi=110); plt.close(fig)
+            _save(fig, out, "angular_velocity.png"); plt.close(fig)
             made.append("angular_velocity.png")
     fp = os.path.join(out, "forces.csv")
     if os.path.exists(fp):
@@ -69,7 +77,7 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
                 if k != "t":
                     ax.plot(f["t"], np.array(v) / 1e3, label=k)
             ax.set_xlabel("t [s]"); ax.set_ylabel("axial force [kN]"); ax.grid(True); ax.legend()
-            fig.savefig(os.path.join(out, "rope_forces.png"), dpi=110); plt.close(fig); made.append("rope_forces.png")
+            _save(fig, out, "rope_forces.png"); plt.close(fig); made.append("rope_forces.png")
     ep = os.path.join(out, "energy.csv")
     if os.path.exists(ep):
         e = read_csv(ep)
@@ -79,5 +87,5 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
                 if k != "t":
                     ax.plot(e["t"], v, label=k)
             ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True); ax.legend(fontsize=7)
-            fig.savefig(os.path.join(out, "energy.png"), dpi=110); plt.close(fig); made.append("energy.png")
+            _save(fig, out, "energy.png"); plt.close(fig); made.append("energy.png")
     return made

@@ -29,23 +29,27 @@ class RunStopped(RuntimeError):
 
 
 class Simulation:
-    def __init__(self, scene, out=None, comm=None):
+    def __init__(self, scene, out=None, comm=None, allow_code=False):
+        """allow_code: the scene may run its code (a [[membrane]] law_file, a gmsh script as
+        mesh.file); False refuses such a scene (SceneError), "skip" builds it without running
+        the code (`rockfall check`: a user law is stood in for by the default law)."""
         from .build_structure import load_mesh
         self.scene = scene
+        self.allow_code = allow_code
         self.out = out
         if comm is None:
             from mpi4py import MPI
             comm = MPI.COMM_WORLD
         self.comm = comm
         self.rank = comm.rank
-        self.X, self.groups = load_mesh(scene)
+        self.X, self.groups = load_mesh(scene, allow_code)
         self.structure = None
         self.dem = None
         self.interface = None
         structural = scene["membrane"] or scene["truss"] or scene["sliding_cable"]
         if structural:
             from .build_structure import build_structure
-            self.structure, _ = build_structure(scene, self.X, self.groups, comm)
+            self.structure, _ = build_structure(scene, self.X, self.groups, comm, allow_code)
             try:
                 self.structure.finalize()
             except SceneError:
@@ -259,8 +263,13 @@ class Simulation:
                                  f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")
             s.reset_clock()
             if self.out:
+                from .atomic_files import atomic_write
                 os.makedirs(self.out, exist_ok=True)
-                s.save_state(os.path.join(self.out, "deadload.npz"))
+                if self.rank == 0:
+                    with atomic_write(os.path.join(self.out, "deadload.npz")) as f:
+                        s.save_state(f)
+                else:
+                    s.save_state(None)
             R = s.reactions()
             info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
                     "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity))}
@@ -287,15 +296,18 @@ class Simulation:
         dem.initial_forces()
         itf.push(dem.triangle_node_forces(self.net_set))
 
-    def run(self, progress=None, restart=None, stop_after=None, handle_signals=False):
+    def run(self, progress=None, restart=None, stop_after=None, handle_signals=False, overwrite=False):
         """Run to time.end; writes outputs in self.out; returns the summary dict.
 
-        restart: a folder with a checkpoint.pkl of this scene (outputs are appended there);
+        A new run needs self.out missing or empty; overwrite=True deletes the rockfall outputs
+        in it first (coupling.outputs.prepare_folder).
+        restart: a folder with a checkpoint.npz of this scene (outputs are appended there);
         stop_after: stop at the first step boundary at or after this simulated time [s] with a
         checkpoint (as an interrupt does; RunStopped); handle_signals: SIGINT/SIGTERM stop the
         run at the next step boundary with a checkpoint instead of killing it."""
         from . import checkpoint as ckpt
-        from .outputs import RunOutputs
+        from .atomic_files import remove_stale_temps
+        from .outputs import RunOutputs, prepare_folder
         sc = self.scene
         s, dem, itf = self.structure, self.dem, self.interface
         dt, nsub = self.dt, self.subcycles
@@ -308,21 +320,23 @@ class Simulation:
         if s is not None:
             force_cols = [c.name for c in s.components if hasattr(c, "axial_force") or hasattr(c, "max_axial_force")]
         if restart is not None:
-            data = ckpt.load(restart)
             if os.path.abspath(restart) != os.path.abspath(self.out):
                 raise ValueError(f"--restart {restart}: the outputs continue in the checkpoint's folder "
                                  f"(give no --out, or the same folder)")
+            data = ckpt.load(restart, sc)
             loop = ckpt.restore(self, data)
             loop["restarts"] = loop.get("restarts", 0) + 1
             if loop["step"] > self.n_steps:
                 raise ValueError(f"--restart {restart}: the checkpoint is at t = {loop['step'] * dt:.6g} s, "
                                  f"beyond time.end = {sc['time']['end']:g} s")
-            out = ckpt.AppendOutputs(self.out, force_cols, self.rank, data["files"])
+            self._on_root(lambda: remove_stale_temps(self.out))
+            out = ckpt.AppendOutputs(self.out, force_cols, self.comm, data["files"])
             deadload = loop["deadload"]
             if self.rank == 0:
                 print(f"restart from {os.path.join(restart, ckpt.FILE)}: step {loop['step']}, "
                       f"t = {loop['step'] * dt:.6g} s")
         else:
+            self._on_root(lambda: prepare_folder(self.out, overwrite))
             deadload = self.prepare_structure()
             self._initial_interface_force()
             x_old = v_old = None
@@ -343,7 +357,7 @@ class Simulation:
         if s is not None and sc["output"]["xdmf"] and any(hasattr(c, "mesh") for c in s.components):
             from structure_fenicsx.output import XdmfWriter
             name = "structure.xdmf" if not loop["restarts"] else f"structure.restart{loop['restarts']}.xdmf"
-            xdmf = XdmfWriter(s, os.path.join(self.out, name))
+            xdmf = XdmfWriter(s, os.path.join(self.out, name), tmp_stem=self._xdmf_temp(name))
         if progress is None:
             progress = sc["output"]["progress"] and sys.stderr.isatty() and self.rank == 0
         bar = None
@@ -478,6 +492,25 @@ class Simulation:
         if stop is not None:
             raise RunStopped(stop)
         return summary
+
+    def _on_root(self, fn):
+        """fn() on rank 0; its ValueError is raised on every rank (collective)."""
+        error = None
+        if self.rank == 0:
+            try:
+                fn()
+            except ValueError as e:
+                error = str(e)
+        if self.comm.size > 1:
+            error = self.comm.bcast(error, root=0)
+        if error is not None:
+            raise ValueError(error)
+
+    def _xdmf_temp(self, name):
+        """The hidden temporary stem the XDMF/h5 pair is written under until it is closed."""
+        from .atomic_files import temp_name
+        stem = temp_name(os.path.join(self.out, os.path.splitext(name)[0])) if self.rank == 0 else None
+        return self.comm.bcast(stem, root=0) if self.comm.size > 1 else stem
 
     # -- interrupts -------------------------------------------------------------------
     def _install_signals(self):

@@ -40,16 +40,16 @@ def combinations(vary):
     return [dict(zip(keys, combo)) for combo in itertools.product(*[v for _, v in vary])]
 
 
-def run_one(scene_path, sets, out):
+def run_one(scene_path, sets, out, allow_code=False, overwrite=False):
     """One run in this process (MPI rank branch): returns its summary (or the error)."""
     from mpi4py import MPI
     from .simulation import Simulation, RunStopped
     t0 = time.perf_counter()
     try:
         sc = load_scene(scene_path, sets)
-        sim = Simulation(sc, out=out, comm=MPI.COMM_SELF)
+        sim = Simulation(sc, out=out, comm=MPI.COMM_SELF, allow_code=allow_code)
         try:
-            s = sim.run(progress=False)
+            s = sim.run(progress=False, overwrite=overwrite)
         finally:
             sim.destroy()
         return s
@@ -57,7 +57,7 @@ def run_one(scene_path, sets, out):
         return {"error": str(e), "wall_time_s": time.perf_counter() - t0}
 
 
-def sweep(scene_path, vary_items, out, jobs=None, extra_sets=()):
+def sweep(scene_path, vary_items, out, jobs=None, extra_sets=(), allow_code=False, overwrite=False):
     from mpi4py import MPI
     comm = MPI.COMM_WORLD
     vary = parse_vary(vary_items)
@@ -66,20 +66,25 @@ def sweep(scene_path, vary_items, out, jobs=None, extra_sets=()):
     for c in combos:
         load_scene(scene_path, list(extra_sets) + [f"{k}={v}" for k, v in c.items()])
     os.makedirs(out, exist_ok=True)
+    if not overwrite and comm.rank == 0:             # refuse before any run: exit 2, nothing run
+        from .outputs import prepare_folder
+        for i in range(len(combos)):
+            prepare_folder(os.path.join(out, f"run_{i}"))
+    code = {"allow_code": allow_code, "overwrite": overwrite}
     shared = list(extra_sets)
     if base["structure"]["relax"] and base["mesh"] is not None and all(
             k.startswith(STRUCTURE_FREE_PREFIXES) for k, _ in vary):
-        shared += _shared_dead_load(scene_path, extra_sets, out, comm)
+        shared += _shared_dead_load(scene_path, extra_sets, out, comm, allow_code)
     runs = [(i, c, shared + [f"{k}={v}" for k, v in c.items()]) for i, c in enumerate(combos)]
     results = {}
     if comm.size > 1:
         for i, c, sets in runs[comm.rank::comm.size]:
-            results[i] = run_one(scene_path, sets, os.path.join(out, f"run_{i}"))
+            results[i] = run_one(scene_path, sets, os.path.join(out, f"run_{i}"), **code)
         gathered = comm.gather(results, root=0)
         if comm.rank == 0:
             results = {k: v for d in gathered for k, v in d.items()}
     else:
-        results = _pool(scene_path, runs, out, jobs or os.cpu_count() or 1)
+        results = _pool(scene_path, runs, out, jobs or os.cpu_count() or 1, **code)
     if comm.rank == 0:
         table = _table(vary, combos, results)
         _write_table(os.path.join(out, "sweep.csv"), table)
@@ -87,7 +92,7 @@ def sweep(scene_path, vary_items, out, jobs=None, extra_sets=()):
     return results
 
 
-def _shared_dead_load(scene_path, extra_sets, out, comm):
+def _shared_dead_load(scene_path, extra_sets, out, comm, allow_code=False):
     """Relax the structure once (rank 0) and point every run at the saved state."""
     from .simulation import Simulation
     d = os.path.join(out, "dead_load")
@@ -95,15 +100,16 @@ def _shared_dead_load(scene_path, extra_sets, out, comm):
     if comm.rank == 0:
         from mpi4py import MPI
         sc = load_scene(scene_path, list(extra_sets))
-        sim = Simulation(sc, out=d, comm=MPI.COMM_SELF)
+        sim = Simulation(sc, out=d, comm=MPI.COMM_SELF, allow_code=allow_code)
         sim.prepare_structure()
         sim.destroy()
     comm.Barrier()
     return ["structure.relax=false", f"structure.initial_state={json.dumps(os.path.abspath(path))}"]
 
 
-def _pool(scene_path, runs, out, jobs):
+def _pool(scene_path, runs, out, jobs, allow_code=False, overwrite=False):
     exe = [sys.executable, "-m", "coupling.cli", "run", scene_path]
+    exe += ["--allow-code"] * bool(allow_code) + ["--overwrite"] * bool(overwrite)
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     pending = list(runs)
     active = {}

@@ -29,14 +29,46 @@ def gmsh_session():
             gmsh.finalize()
 
 
-def read_msh(path):
-    """Return (X (N, 3) [m], groups {name: (kind, cells)}). Raises ValueError on a bad file."""
+MSH_MAGIC = b"$MeshFormat"
+
+
+def is_gmsh_script(path):
+    """True unless the file is a gmsh mesh (.msh, ASCII or binary: it starts with
+    `$MeshFormat`). gmsh parses anything else as a .geo script, whatever its name, and a
+    script can run shell commands (`SystemCall`)."""
+    with open(path, "rb") as f:
+        head = f.read(256)
+    return not head.lstrip().startswith(MSH_MAGIC)
+
+
+def read_msh(path, allow_script=False):
+    """Return (X (N, 3) [m], groups {name: (kind, cells)}). Raises ValueError on a bad file.
+
+    A mesh file is read from a private copy, because gmsh also executes an options file
+    `<name>.opt` next to the file it opens. A gmsh script (not a mesh, see is_gmsh_script)
+    is executed only with allow_script=True (in place: its includes are relative to it);
+    otherwise ValueError."""
     import os
-    if not os.path.exists(str(path)):
+    import shutil
+    import tempfile
+    path = str(path)
+    if not os.path.isfile(path):
         raise ValueError(f"{path}: mesh file not found")
+    script = is_gmsh_script(path)
+    if script and not allow_script:
+        raise ValueError(f"{path}: a gmsh script, not a mesh (.msh): running it runs code")
+    with tempfile.TemporaryDirectory(prefix="rockfall-mesh-") as private:
+        source = path
+        if not script:
+            source = os.path.join(private, "mesh.msh")
+            shutil.copyfile(path, source)
+        return _read_gmsh(source, path)
+
+
+def _read_gmsh(source, path):
     with gmsh_session() as gmsh:
         try:
-            gmsh.open(str(path))
+            gmsh.open(source)
         except Exception as e:  # gmsh raises a bare Exception with its own message
             raise ValueError(f"{path}: gmsh cannot read it ({e})") from None
         tags, coords, _ = gmsh.model.mesh.getNodes()

@@ -231,7 +231,8 @@ class Structure:
 
     def save_state(self, path):
         """Write the displacement and the components' internal states (cable friction) to an
-        .npz file (rank 0; collective)."""
+        .npz file: `path` a file name or a binary file object (rank 0 writes; collective, the
+        other ranks may pass None). Plain arrays only: load_state reads it without pickle."""
         U = self.displacement()
         extra = {}
         for c in self.components:
@@ -242,8 +243,16 @@ class Structure:
             np.savez(path, u=U, **extra)
 
     def load_state(self, path):
-        """Set the displacement (and cable states) from `save_state`'s file; velocities zero."""
-        with np.load(path) as d:
+        """Set the displacement (and cable states) from `save_state`'s file; velocities zero.
+        A file that is not a plain .npz (pickled objects, damaged): ValueError."""
+        import zipfile
+        try:
+            d = np.load(path, allow_pickle=False)
+        except (OSError, EOFError, zipfile.BadZipFile) as e:
+            raise ValueError(f"{path}: not a saved state ({type(e).__name__})") from None
+        if not hasattr(d, "files"):
+            raise ValueError(f"{path}: not a saved state (one array, not an .npz archive)")
+        with d:
             U = d["u"]
             if U.shape != (self.state.N, 3):
                 raise ValueError(f"{path}: state has {U.shape[0]} nodes, the structure has {self.state.N}")

@@ -5,7 +5,6 @@ duplicated (the CSV files equal the uninterrupted run's byte for byte)."""
 import filecmp
 import json
 import os
-import pickle
 import shutil
 import subprocess
 import sys
@@ -13,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 
+from coupling import checkpoint as ckpt
 from coupling.scene import load_scene
 from coupling.simulation import RunStopped, Simulation
 
@@ -61,7 +61,7 @@ def test_stop_at_half_time_and_restart_equals_uninterrupted(reference, tmp_path)
     out = tmp_path / "run"
     with pytest.raises(RunStopped, match="--restart"):
         _run(out, stop_after=0.15)
-    ck = pickle.load(open(out / "checkpoint.pkl", "rb"))
+    ck = ckpt.load(str(out))
     assert 0.15 <= ck["loop"]["step"] * ck["dt"] < 0.15 + 2 * ck["dt"]
     s, U = _run(out, restart=str(out))
     assert s["restarts"] == 1
@@ -87,9 +87,9 @@ def test_crash_after_checkpoint_restart_truncates_outputs(reference, tmp_path, m
         sim.run(progress=False)
     sim.destroy()
     monkeypatch.setattr(Simulation, "_dem_advance", orig)
-    ck = pickle.load(open(out / "checkpoint.pkl", "rb"))
+    ck = ckpt.load(str(out))
     assert abs(ck["loop"]["step"] * ck["dt"] - 0.2) < ck["dt"]
-    assert os.path.getsize(out / "rocks.csv") > ck["files"]["rocks"]     # rows past the checkpoint
+    assert os.path.getsize(out / "rocks.csv") > ck["files"]["rocks"]["size"]     # rows past the checkpoint
     s, U = _run(out, restart=str(out))
     _assert_equal(reference, out, s, U)
 

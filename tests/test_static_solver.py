@@ -138,10 +138,10 @@ def test_scene_law_file_and_errors(tmp_path):
     from coupling.scene import SceneError, load_scene
     from coupling.simulation import Simulation
     path = os.path.join(HERE, "..", "demos", "custom_material.toml")
-    sim = Simulation(load_scene(path, ["time.end=0.01", "mesh.divisions=[4,4]"]), out=None)
+    sim = Simulation(load_scene(path, ["time.end=0.01", "mesh.divisions=[4,4]"]), out=None, allow_code=True)
     assert sim.structure.components[0].law.name == "user_neo_hookean"
     sim.destroy()
     with pytest.raises(SceneError, match="law_params when law"):
-        Simulation(load_scene(path, ["membrane.0.Ex=1e6"]), out=None)
+        Simulation(load_scene(path, ["membrane.0.Ex=1e6"]), out=None, allow_code=True)
     with pytest.raises(SceneError, match="unknown membrane law 'nope'"):
-        Simulation(load_scene(path, ["membrane.0.law=\"nope\""]), out=None)
+        Simulation(load_scene(path, ["membrane.0.law=\"nope\""]), out=None, allow_code=True)
