@@ -212,6 +212,10 @@ def _study(path, params, levels, out, sets, comm, log):
     if levels < 3:
         raise SceneError("--levels: at least 3 (two errors against the finest run give one order)")
     sets = FORCED + list(sets)
+    from .scene_code import code_in_scene, require_consent
+    first = _scene(path, sets)
+    for key, code_path, _ in code_in_scene(first):       # refuse before any run (exit 2)
+        require_consent(first, key, code_path, _POLICY["allow_code"])
     results = {}
     rows = []
     shared = None

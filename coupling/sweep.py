@@ -62,6 +62,9 @@ def sweep(scene_path, vary_items, out, jobs=None, extra_sets=(), allow_code=Fals
     comm = MPI.COMM_WORLD
     vary = parse_vary(vary_items)
     base = load_scene(scene_path, extra_sets)           # validates the scene and the keys
+    from .scene_code import code_in_scene, require_consent
+    for key, path, _ in code_in_scene(base):             # refuse before any run (exit 2)
+        require_consent(base, key, path, allow_code)
     combos = combinations(vary)
     for c in combos:
         load_scene(scene_path, list(extra_sets) + [f"{k}={v}" for k, v in c.items()])

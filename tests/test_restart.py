@@ -182,3 +182,40 @@ def test_restart_through_the_sliding_cable_and_dead_load(tmp_path):
     assert np.abs(p1 - p0).max() <= 1e-12 * np.abs(p0).max()
     assert np.abs(U1 - U0).max() <= 1e-12 * np.abs(U0).max()
     assert s1["peak_forces"]["top_rope"] == pytest.approx(s0["peak_forces"]["top_rope"], rel=1e-12)
+
+
+def test_sigkill_at_random_points_then_restart_equals_uninterrupted(reference, tmp_path):
+    """`rockfall run` killed with SIGKILL at random moments after a checkpoint exists (seeded),
+    each time continued with --restart until it finishes: the CSV files equal the
+    uninterrupted run's byte for byte and no temporary file is left in the folder."""
+    import random
+    import signal
+    import time
+    from coupling.atomic_files import TEMP_PATTERN
+    rng = random.Random(17)
+    out = tmp_path / "killed"
+    sets = [a for k in BASE + ["output.checkpoint_interval=0.02"] for a in ("--set", k)]
+    base = [sys.executable, "-m", "coupling.cli", "run", SCENE] + sets
+    kills = 0
+    for attempt in range(12):
+        cmd = base + (["--restart", str(out)] if (out / ckpt.FILE).exists() else ["--out", str(out), "--overwrite"])
+        p = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        if kills < 3:
+            before = os.path.getmtime(out / ckpt.FILE) if (out / ckpt.FILE).exists() else None
+            deadline = time.monotonic() + 120
+            while p.poll() is None and time.monotonic() < deadline:    # until a new checkpoint
+                if (out / ckpt.FILE).exists() and os.path.getmtime(out / ckpt.FILE) != before:
+                    break
+                time.sleep(0.01)
+            time.sleep(rng.uniform(0.0, 0.6))
+            if p.poll() is None:
+                p.send_signal(signal.SIGKILL)
+                kills += 1
+        _, err = p.communicate(timeout=300)
+        if p.returncode == 0:
+            break
+        assert p.returncode == -signal.SIGKILL, err.decode()
+    assert p.returncode == 0 and kills >= 1
+    for f in FILES:
+        assert filecmp.cmp(reference[0] / f, out / f, shallow=False), f
+    assert not [n for n in os.listdir(out) if TEMP_PATTERN.match(n)]
