@@ -89,7 +89,7 @@ TABLES = {
         "xdmf_interval": Key("float", 0.0, "s", "time between XDMF frames, rounded to a multiple of `interval`; 0: every output row (dolfinx rewrites the whole XDMF file at each frame, so many frames cost time growing with their number)", nonneg),
         "plots": Key("bool", True, "-", "write PNG plots at the end"),
         "progress": Key("bool", True, "-", "progress bar on a terminal"),
-        "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.pkl, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none", nonneg),
+        "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.npz, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none", nonneg),
     },
     "checks": {
         "balance_warn": Key("float", 0.01, "-", "warn once when the relative energy balance error passes this", positive),
@@ -142,7 +142,7 @@ TABLES = {
     "mesh": {
         "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net), \"barrier\" (the attenuator of [barrier], meshed by gmsh) or \"file\" (gmsh .msh with physical groups)",
                          choices=("rectangle", "barrier", "file")),
-        "file": Key("str", None, "-", "gmsh .msh file (generator = \"file\"), relative to the scene file"),
+        "file": Key("str", None, "-", "gmsh .msh file (generator = \"file\"), relative to the scene file; a gmsh script (.geo, or any file not starting with $MeshFormat) is code: it runs only with --allow-code (docs/security.md)"),
         "size": Key("vec2", [4.0, 4.0], "m", "rectangle: side lengths along axis_u and axis_v"),
         "divisions": Key("ints2", [16, 16], "-", "rectangle: squares along u and v (2 triangles each)"),
         "origin": Key("vec3", [0.0, 0.0, 0.0], "m", "rectangle: position of its corner (u, v) = (0, 0)"),
@@ -167,7 +167,7 @@ ARRAYS = {
         "prestress": Key("vec3", [0.0, 0.0, 0.0], "Pa", "2nd PK prestress (S11, S22, S12) in the material frame"),
         "law": Key("str", "munsch_reinhardt", "-", "membrane law by name (structure_fenicsx.material_laws: munsch_reinhardt, saint_venant_kirchhoff, neo_hookean, tension_only_orthotropic, or one registered by law_file); other than munsch_reinhardt, its parameters go in law_params and Ex..poisson_convention must not be given"),
         "law_params": Key("params", None, "SI", "the law's parameters, e.g. { mu = 2e6 } (units as the law documents)"),
-        "law_file": Key("str", None, "-", "a Python file that registers user laws (material_laws.register), relative to the scene file"),
+        "law_file": Key("str", None, "-", "a Python file that registers user laws (material_laws.register), relative to the scene file; it is executed, so only with --allow-code (docs/security.md)"),
         "wrinkling": Key("bool", False, "-", "tension-field modification: the minor principal stress is never negative (a wire net carries no compression)"),
     },
     "truss": {

@@ -49,7 +49,9 @@ User laws
 `register(name, kind=..., psi=... | stress=..., params=[Parameter(...)], check=...)` from any
 Python code, or `load_file(path)`: executes a Python file in a namespace holding `register`,
 `Parameter`, `ufl`, `np` and `voigt`, and returns the names it registered (the scene layer passes
-a law name, a params dict and an optional file path).
+a law name, a params dict and an optional file path). `load_file` runs arbitrary Python: it is
+no sandbox. Scenes reach it only with the user's consent (`--allow-code`, coupling.scene_code);
+calling it directly is that consent.
 """
 import math
 import os
@@ -261,7 +263,8 @@ def names(kind="membrane"):
 
 
 def load_file(path):
-    """Execute a Python file that calls `register(...)`; return the names it registered.
+    """Execute a Python file that calls `register(...)`; return the names it registered (the
+    file runs with this process's rights: call it only for files you trust).
 
     The file runs in a fresh namespace with `register`, `Parameter`, `ufl`, `np`, `voigt`
     and `tensor_from_voigt` predefined (it may also import them itself)."""
