@@ -37,7 +37,7 @@ def main():
     info = sim.prepare_structure()
     relax_s = time.perf_counter() - t1
     sc["structure"]["relax"] = False            # already relaxed: run() must not redo it
-    summary = sim.run(progress=False)
+    summary = sim.run(progress=False, overwrite=True)     # its own folder: deadload.npz, reruns
     comm = MPI.COMM_WORLD
     rss = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0, op=MPI.MAX)
     res = {"wall_s": round(summary["wall_time_s"], 3), "simulated_s": round(summary["simulated_s"], 4),

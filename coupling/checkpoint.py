@@ -317,7 +317,10 @@ def load(directory, scene=None):
     header, arrays = _read(path)
     if scene is not None and header.get("scene_hash") != scene_hash(scene):
         raise _scene_mismatch(path, header, scene)
-    data = _decode(header.get("data"), arrays, path)
+    try:
+        data = _decode(header.get("data"), arrays, path)
+    except RecursionError:
+        raise CheckpointError(f"{path}: not a rockfall checkpoint (nested too deeply)") from None
     if not isinstance(data, dict) or not isinstance(data.get("loop"), dict) or "dt" not in data:
         raise CheckpointError(f"{path}: not a rockfall checkpoint (no loop state)")
     return data
@@ -330,7 +333,7 @@ def restore(sim, data):
         return _restore(sim, data)
     except CheckpointError:
         raise
-    except (KeyError, TypeError, IndexError, AttributeError, ValueError) as e:
+    except (KeyError, TypeError, IndexError, AttributeError, ValueError, OverflowError, RecursionError) as e:
         msg = str(e).splitlines()[0] if str(e) else ""
         raise CheckpointError(f"--restart: the checkpoint's state does not fit this scene "
                               f"({type(e).__name__}{': ' + msg if msg else ''})") from None

@@ -78,7 +78,7 @@ def run_sphere_on_net(mu=2e6, end=0.6, divisions=16, out=None, extra=()):
             f"membrane.0.law_params={{ mu = {mu} }}", "output.plots=false"] + list(extra)
     sim = Simulation(load_scene(scene, sets), out=out or os.path.join("out", "custom_material"))
     try:
-        return sim.run(progress=False)
+        return sim.run(progress=False, overwrite=True)     # the demo's own folder: a rerun replaces it
     finally:
         sim.destroy()
 

@@ -82,6 +82,11 @@ def test_law_file_refused_without_consent_and_never_run_by_check(law_scene, tmp_
     r = cli("sweep", str(scene), "--vary", "dem.friction=0.3", "--out", str(tmp_path / "sw"), sets=LAW_SETS)
     one_error_line(r, "law_file", "--allow-code")
     assert not marker.exists()
+    r = cli("sweep", str(scene), "--vary", "dem.friction=0.3", "--out", str(tmp_path / "sw"), "--jobs", "1",
+            "--allow-code", sets=LAW_SETS)             # the flag reaches the sweep's runs
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert marker.exists() and (tmp_path / "sw" / "run_0" / "summary.json").exists()
+    marker.unlink()
     r = cli("run", str(scene), "--out", str(tmp_path / "o"), "--allow-code", sets=LAW_SETS)
     assert r.returncode == 0, r.stderr
     assert marker.exists()                          # consent given: it ran
