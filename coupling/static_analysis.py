@@ -10,12 +10,11 @@ import numpy as np
 
 
 def _write_csv(path, header, rows):
-    tmp = path + ".tmp"
-    with open(tmp, "w", newline="\n") as f:
+    from .atomic_files import atomic_write
+    with atomic_write(path, "w") as f:
         f.write(",".join(header) + "\n")
         for r in rows:
             f.write(",".join(repr(float(v)) if not isinstance(v, str) else v for v in r) + "\n")
-    os.replace(tmp, path)
 
 
 def node_reactions(structure):
@@ -47,15 +46,18 @@ def member_forces(structure):
     return rows
 
 
-def run_static(scene, out, log=print):
-    """Solve and write the outputs; returns the summary dict (converged False: nothing but
-    summary.json is written)."""
+def run_static(scene, out, log=print, allow_code=False, overwrite=False):
+    """Solve and write the outputs in `out` (a new or empty folder, or one of rockfall outputs
+    with overwrite); returns the summary dict (converged False: nothing but summary.json is
+    written). allow_code: as for `Simulation`."""
     from structure_fenicsx import static_solver
     from .simulation import Simulation
     from .scene import SceneError
     from .static_dead_load import equilibrium_signature
     t0 = time.perf_counter()
-    sim = Simulation(scene, out=None)
+    from .outputs import prepare_folder
+    prepare_folder(out, overwrite)
+    sim = Simulation(scene, out=None, allow_code=allow_code)
     try:
         s = sim.structure
         if s is None:
@@ -73,7 +75,6 @@ def run_static(scene, out, log=print):
             extra = dict(solver.info)
         finally:
             solver.destroy()
-        os.makedirs(out, exist_ok=True)
         W = s.total_mass() * float(np.linalg.norm(s.gravity))
         summary = {"analysis": "static", "converged": bool(ok), "iterations": int(its),
                    "friction_iterations": extra["friction_iterations"],
@@ -84,17 +85,17 @@ def run_static(scene, out, log=print):
         if ok:
             summary.update(equilibrium_signature(sim))
             U = s.displacement()
-            np.savez(os.path.join(out, "displacement.npz"), X=s.state.X, u=U)
+            from .atomic_files import atomic_write
+            with atomic_write(os.path.join(out, "displacement.npz")) as f:
+                np.savez(f, X=s.state.X, u=U)
             ids, R = node_reactions(s)
             _write_csv(os.path.join(out, "reactions.csv"), ["node", "Rx", "Ry", "Rz"],
                        [(str(i), *r) for i, r in zip(ids, R)])
             _write_csv(os.path.join(out, "member_forces.csv"), ["component", "element", "N"],
                        member_forces(s))
         summary["wall_time_s"] = time.perf_counter() - t0
-        tmp = os.path.join(out, "summary.json.tmp")
-        with open(tmp, "w") as f:
-            json.dump(summary, f, indent=1)
-        os.replace(tmp, os.path.join(out, "summary.json"))
+        from .atomic_files import write_text
+        write_text(os.path.join(out, "summary.json"), json.dumps(summary, indent=1))
         return summary
     finally:
         sim.destroy()
