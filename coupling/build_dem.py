@@ -66,3 +66,65 @@ def build_dem(scene, X, groups):
     except ValueError as e:
         raise SceneError(f"{fname}: {e}") from None
     return system
+
+
+def _triangle_overlaps(p, r, x, tri, lo, hi):
+    """Largest overlap r - distance [m] of a sphere (centre p, radius r) with triangles
+    tri of nodes x (lo, hi: their bounding boxes), or -inf if none is within r."""
+    from dem.triangle_geometry import point_triangle_distance2
+    near = np.nonzero(((lo - r <= p) & (p <= hi + r)).all(axis=1))[0]
+    if not len(near):
+        return -math.inf
+    d2 = min(point_triangle_distance2(p[0], p[1], p[2], x, *(int(n) for n in tri[j])) for j in near)
+    return r - math.sqrt(d2)
+
+
+def initial_overlaps(dem):
+    """Every initial overlap of a rock's sphere: a list of (overlap / radius, overlap [m],
+    radius [m], rock index, what it overlaps).  Planes: radius minus the signed distance of
+    the centre (a centre behind the plane counts more than a radius); triangle sets (rigid
+    walls, the net): radius minus the distance to the nearest triangle; rocks: the sum of the
+    radii minus the centre distance, relative to the smaller sphere."""
+    sx, sr = dem.sphere_positions()
+    rock_of = dem.sph_rock
+    names = [name for _, _, name in dem.rocks]
+    found = []
+    for p in dem.planes:
+        d = (sx - p.point[None, :]) @ p.normal
+        for k in np.nonzero(sr - d > 0)[0]:
+            found.append(((sr[k] - d[k]) / sr[k], sr[k] - d[k], sr[k], int(rock_of[k]), f"{p.name!r} (plane)"))
+    for ts in dem.triangle_sets:
+        x = np.ascontiguousarray(ts.x)
+        tri = ts.triangles
+        lo, hi = x[tri].min(axis=1), x[tri].max(axis=1)
+        kind = "the net" if ts.moving else "triangle wall"
+        for k in range(len(sr)):
+            ov = _triangle_overlaps(sx[k], float(sr[k]), x, tri, lo, hi)
+            if ov > 0:
+                found.append((ov / sr[k], ov, float(sr[k]), int(rock_of[k]), f"{ts.name!r} ({kind})"))
+    for a in range(len(dem.rocks)):
+        for b in range(a + 1, len(dem.rocks)):
+            ia, ib = np.nonzero(rock_of == a)[0], np.nonzero(rock_of == b)[0]
+            d = np.linalg.norm(sx[ia][:, None, :] - sx[ib][None, :, :], axis=2)
+            ov = sr[ia][:, None] + sr[ib][None, :] - d
+            rmin = np.minimum(sr[ia][:, None], sr[ib][None, :])
+            k = np.unravel_index(np.argmax(ov / rmin), ov.shape)
+            if ov[k] > 0:
+                found.append((ov[k] / rmin[k], ov[k], rmin[k], a, f"rock {names[b]!r}"))
+    return found
+
+
+def check_initial_overlaps(scene, dem):
+    """SceneError naming [[rock]] i.position when a sphere starts deeper than
+    checks.max_initial_overlap x its radius inside a plane, a triangle set or another rock."""
+    limit = scene["checks"]["max_initial_overlap"]
+    worst = {}
+    for frac, ov, r, i, what in initial_overlaps(dem):
+        if frac > limit and (i not in worst or frac > worst[i][0]):
+            worst[i] = (frac, ov, r, what)
+    if worst:
+        i = min(worst)
+        frac, ov, r, what = worst[i]
+        raise SceneError(f"{scene['_file']}: [[rock]] {i}.position: the rock starts {ov:.3g} m inside {what}, "
+                         f"{frac:.2f} of its sphere radius {r:.3g} m (more than checks.max_initial_overlap = "
+                         f"{limit:g}); move it out")

@@ -5,15 +5,24 @@
     rockfall check SCENE.toml [--set KEY=VALUE ...]
     rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
 
-With no SCENE, `rockfall run` runs the embedded default scene. Every scene or input problem
-prints one line `rockfall: error: ...` and exits 2; a run stopped by a blow-up exits 3 after
-writing what it had.
+With no SCENE, `rockfall run` runs the embedded default scene. Every problem prints one line
+`rockfall: error: ...` on stderr (no traceback unless --debug): exit 2 for a scene or input
+problem, 3 for a run stopped (a blow-up, the energy check, an interrupt; outputs so far are
+kept), 4 for an internal error (a bug: please report it with the --debug output).
+
+BLAS/OpenMP thread pools are pinned to one thread (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS,
+MKL_NUM_THREADS, unless the user set them) before numpy is imported: a threaded BLAS
+reduction changes the last digits of results with the thread count.
 """
-import argparse
-import json
-import logging
 import os
-import sys
+
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
+import argparse  # noqa: E402  (after the thread pinning, as every import below)
+import json  # noqa: E402
+import logging  # noqa: E402
+import sys  # noqa: E402
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 DEFAULT_SCENE = os.path.join(ROOT, "demos", "t092.toml")      # the embedded default: T092, set A
@@ -110,9 +119,56 @@ def cmd_convergence(args):
     return 0
 
 
+class _Parser(argparse.ArgumentParser):
+    """argparse with the CLI's error contract: one line `rockfall: error: ...`, exit 2."""
+
+    def error(self, message):
+        where = "" if self.prog == "rockfall" else f"{self.prog}: "
+        print(f"rockfall: error: {where}{message} (see {self.prog} --help)", file=sys.stderr)
+        sys.exit(2)
+
+
+EXIT_INPUT, EXIT_STOPPED, EXIT_INTERNAL = 2, 3, 4
+
+
+def _one_line(text):
+    lines = [x.strip() for x in str(text).splitlines() if x.strip()]
+    return lines[0] if lines else ""
+
+
+def _report(e):
+    """(exit code, one-line message) of an exception escaping a sub-command."""
+    from .scene import SceneError
+    try:
+        from .simulation import RunStopped
+    except Exception:   # noqa: BLE001 (the message must come out even if that import fails)
+        RunStopped = ()
+    if isinstance(e, SceneError):
+        return EXIT_INPUT, _one_line(e)
+    if isinstance(e, RunStopped):
+        return EXIT_STOPPED, f"run stopped: {_one_line(e)}"
+    if isinstance(e, KeyboardInterrupt):
+        return 130, "interrupted"
+    if isinstance(e, MemoryError):
+        return EXIT_INPUT, "out of memory: the scene needs more memory than this machine has (a smaller mesh or fewer rocks)"
+    if isinstance(e, OSError):
+        where = f"{e.filename}: " if e.filename else ""
+        return EXIT_INPUT, f"{where}{e.strerror or _one_line(e) or type(e).__name__}"
+    if isinstance(e, ValueError):
+        return EXIT_INPUT, _one_line(e) or type(e).__name__
+    return EXIT_INTERNAL, (f"internal error: {type(e).__name__}: {_one_line(e)}; please report it "
+                           f"with the output of the same command with --debug")
+
+
+def _warning_line(message, category, filename, lineno, line=None):
+    return f"rockfall: warning: {_one_line(message)}\n"
+
+
 def main(argv=None):
+    import warnings
     logging.getLogger().setLevel(logging.WARNING)
-    p = argparse.ArgumentParser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
+    warnings.formatwarning = _warning_line
+    p = _Parser(prog="rockfall", description="DEM-FEM rockfall barrier simulator")
     sub = p.add_subparsers(dest="cmd", required=True)
     for name, help_ in (("run", "run a scene (no scene: the embedded default)"),
                         ("check", "validate a scene and print components, counts, stable steps and dt")):
@@ -139,15 +195,18 @@ def main(argv=None):
     q.add_argument("--levels", type=int, default=4, help="runs per ladder, the finest is the reference (default 4)")
     q.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scene key in every run")
     q.add_argument("--out", help="output folder (default out/convergence_<scene>)")
+    for q in sub.choices.values():
+        q.add_argument("--debug", action="store_true",
+                       help="show the full traceback of an error (for a bug report)")
     args = p.parse_args(argv)
-    from .scene import SceneError
     try:
         return {"run": cmd_run, "check": cmd_check, "sweep": cmd_sweep,
                 "convergence": cmd_convergence}[args.cmd](args)
-    except SceneError as e:
-        return _err(str(e))
-    except (ValueError, OSError) as e:
-        return _err(str(e).splitlines()[0] if str(e) else type(e).__name__)
+    except (Exception, KeyboardInterrupt) as e:      # noqa: BLE001 (the CLI's error contract)
+        if args.debug:
+            raise
+        code, msg = _report(e)
+        return _err(msg, code)
 
 
 if __name__ == "__main__":

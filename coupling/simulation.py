@@ -59,6 +59,9 @@ class Simulation:
             self.dem = build_dem(scene, self.X, self.groups)
         if self.dem is not None and self.structure is not None and scene["membrane"]:
             self._add_net_to_dem()
+        if self.dem is not None:
+            from .build_dem import check_initial_overlaps
+            check_initial_overlaps(scene, self.dem)
         self._choose_dt()
 
     # -- set-up -----------------------------------------------------------------------
@@ -177,6 +180,10 @@ class Simulation:
                 raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
             self.subcycles = int(sub)
         self.n_steps = int(math.ceil(t["end"] / dt - 1e-9))
+        from .scene import check_run_size
+        check_run_size(sc, dt, self.n_steps, self.subcycles, stable,
+                       min(binding, key=binding.get) if binding else "the DEM contact step",
+                       self.structure is not None)
         self.strong = None
         if strong:
             from .strong_coupling import StrongCoupling

@@ -535,7 +535,12 @@ class DemSystem:
 
     def energy_balance(self):
         """dict of kinetic, potential, elastic, dissipated, work_on_triangles and their sum
-        (J); the sum is conserved up to the integration error."""
+        (J); the sum is conserved up to the integration error.  Before the first step the
+        contacts of the initial state are evaluated first (initial_forces), so a rock that
+        starts overlapping a wall, a triangle set or another rock has its spring energy in
+        the first balance (the first step would evaluate the same contacts anyway)."""
+        if self.rocks and (self._dirty or not self._forces_valid):
+            self.initial_forces()
         k = self.kinetic_energy()
         p = self.potential_energy()
         el = self.contact_elastic_energy
