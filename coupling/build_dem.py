@@ -31,26 +31,61 @@ def quaternion_axis_angle(axis, angle_deg):
     return np.concatenate([[math.cos(h)], math.sin(h) * a])
 
 
+def _cluster(scene, r, where):
+    """The rock's Cluster; the file's spheres held to the ranges of [[rock]] radius and
+    position (a SceneError naming `where`.cluster otherwise)."""
+    from dem.cluster import Cluster
+    from dem.cluster_io import read_cluster_file
+    from .scene import COORD, LENGTH
+    fname = scene["_file"]
+    path = resolve_path(scene, r["cluster"], where + ".cluster")
+    try:
+        centres, radii, _ = read_cluster_file(path)
+    except (ValueError, OSError) as e:
+        raise SceneError(f"{fname}: {where}.cluster: {str(e).splitlines()[0]}") from None
+    bad = (radii < LENGTH[0]) | (radii > LENGTH[1])
+    if bad.any():
+        raise SceneError(f"{fname}: {where}.cluster: sphere {int(np.argmax(bad))} has radius "
+                         f"{float(radii[bad][0]):g} m, outside [{LENGTH[0]:g}, {LENGTH[1]:g}] m")
+    if np.abs(centres).max() > COORD:
+        raise SceneError(f"{fname}: {where}.cluster: sphere centres beyond {COORD:g} m")
+    try:
+        return Cluster.from_file(path, density=r["density"], mass=r["mass"])
+    except (ValueError, OSError) as e:
+        raise SceneError(f"{fname}: {where}.cluster: {str(e).splitlines()[0]}") from None
+
+
+def _check_rock_mass(scene, cl, where):
+    """The mass a density gives must lie in the accepted mass range (inertia and the contact
+    step are built from it)."""
+    from .scene import MASS_MAX
+    if not (1e-6 <= cl.mass <= MASS_MAX) or not np.all(np.isfinite(cl.inertia)) or not np.all(cl.inertia > 0):
+        raise SceneError(f"{scene['_file']}: {where}.density: gives a rock of {cl.mass:.3g} kg, outside "
+                         f"[1e-06, {MASS_MAX:g}] kg")
+
+
 def build_dem(scene, X, groups):
     """DemSystem with the scene's rocks and walls (the net is added by the coupling)."""
     from dem.cluster import Cluster
     from dem.system import DemSystem
     fname = scene["_file"]
     system = DemSystem(gravity=scene["gravity"]["vector"])
+    where = "[[rock]]"
     try:
         for i, r in enumerate(scene["rock"]):
             where = f"[[rock]] {i}"
             if r["cluster"] is not None:
-                path = resolve_path(scene, r["cluster"], where + ".cluster")
-                cl = Cluster.from_file(path, density=r["density"], mass=r["mass"])
+                cl = _cluster(scene, r, where)
             else:
                 cl = Cluster.sphere(r["radius"], density=r["density"], mass=r["mass"], name=r["name"])
+            _check_rock_mass(scene, cl, where)
             # orientation: the file's geometry rotated about its centre of mass
             q = quaternion_axis_angle(r["rotation_axis"], r["rotation_angle"])
             system.add_rock(cl, contact_material(scene, r, r["name"]), position=r["position"],
                             velocity=r["velocity"], angular_velocity=r["angular_velocity"],
                             orientation=q, name=r["name"])
         for i, w in enumerate(scene["wall"]):
+            where = f"[[wall]] {i}"
             mat = rigid_material(scene, w, w["name"])
             if w["type"] == "plane":
                 system.add_plane(w["point"], w["normal"], mat, name=w["name"])
@@ -64,7 +99,7 @@ def build_dem(scene, X, groups):
     except SceneError:
         raise
     except ValueError as e:
-        raise SceneError(f"{fname}: {e}") from None
+        raise SceneError(f"{fname}: {where}: {str(e).splitlines()[0]}") from None
     return system
 
 

@@ -2,9 +2,17 @@
 
 Imports dolfinx (through structure_fenicsx) only when called, so DEM-only scenes never load it.
 """
+import math
+
 import numpy as np
 
 from .scene import SceneError, resolve_path
+
+# The largest structure a scene may request, refused before anything is allocated: the
+# dolfinx forms, the global nodal state and the DEM's triangle set take of the order of 1 kB
+# per node, so 10^6 nodes need ~1 GB, and the explicit step (limited by the smallest element)
+# would take ~1 s per step at that size.
+MAX_MESH_NODES = 1_000_000
 
 
 def load_mesh(scene):
@@ -20,6 +28,14 @@ def load_mesh(scene):
             raise SceneError(f"{fname}: [mesh].divisions: must be >= 1 (got {m['divisions']})")
         if min(m["size"]) <= 0:
             raise SceneError(f"{fname}: [mesh].size: must be > 0 (got {m['size']})")
+        n = (nx + 1) * (ny + 1)
+        if n > MAX_MESH_NODES:
+            raise SceneError(f"{fname}: [mesh].divisions: {nx} x {ny} squares make {n:.4g} nodes, more than "
+                             f"{MAX_MESH_NODES:g} (memory)")
+        u = np.asarray(m["axis_u"]) / np.linalg.norm(m["axis_u"])
+        v = np.asarray(m["axis_v"]) / np.linalg.norm(m["axis_v"])
+        if np.linalg.norm(v - (v @ u) * u) < 1e-9:
+            raise SceneError(f"{fname}: [mesh].axis_v: is parallel to axis_u (got {m['axis_v']} and {m['axis_u']})")
         try:
             return rectangle_groups(m["size"], m["divisions"], m["origin"], m["axis_u"], m["axis_v"])
         except ValueError as e:
@@ -29,9 +45,25 @@ def load_mesh(scene):
         return barrier_mesh(scene)
     path = resolve_path(scene, m["file"], "[mesh].file")
     try:
-        return read_msh(path)
-    except ValueError as e:
-        raise SceneError(f"{fname}: [mesh].file: {e}") from None
+        X, groups = read_msh(path)
+    except (ValueError, OSError, IndexError, KeyError) as e:
+        # a damaged file: any parse failure is the file's problem
+        raise SceneError(f"{fname}: [mesh].file: {type(e).__name__ + ': ' if not isinstance(e, ValueError) else ''}"
+                         f"{str(e).splitlines()[0] if str(e) else 'cannot be read'}") from None
+    if not np.isfinite(X).all() or np.abs(X).max(initial=0.0) > 1e6:
+        raise SceneError(f"{fname}: [mesh].file: node coordinates must be finite and within 1e6 m")
+    return X, groups
+
+
+def barrier_node_estimate(g):
+    """Nodes the barrier's gmsh mesh will have (net: its structured panels; slope: ~1.15 /
+    size^2 nodes per m^2 of face), before meshing."""
+    nx = max(1, math.ceil(g["post_spacing"] / g["mesh_size"]))
+    ny = max(1, math.ceil(g["net_hanging_length"] / g["mesh_size"]))
+    net = ((g["n_posts"] - 1) * nx + 1) * (ny + 1)
+    width = (g["n_posts"] - 1) * g["post_spacing"] + 30.0
+    face = width * g["slope_height"] / math.sin(math.radians(g["slope_angle_deg"]))
+    return net, 1.15 * face / g["slope_mesh_size"] ** 2
 
 
 def barrier_mesh(scene):
@@ -46,6 +78,11 @@ def barrier_mesh(scene):
         geom.check()
     except ValueError as e:
         raise SceneError(f"{scene['_file']}: [barrier]: {e}") from None
+    net, slope = barrier_node_estimate(scene["barrier"])
+    for key, n in (("mesh_size", net), ("slope_mesh_size", slope)):
+        if n > MAX_MESH_NODES:
+            raise SceneError(f"{scene['_file']}: [barrier].{key}: {scene['barrier'][key]:g} m would mesh about "
+                             f"{n:.3g} nodes, more than {MAX_MESH_NODES:g} (memory)")
     key = hashlib.sha1(json.dumps(geom.to_dict(), sort_keys=True).encode()).hexdigest()[:12]
     root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
     path = os.path.join(root, "meshes", "cache", f"barrier_{key}.msh")
@@ -121,6 +158,31 @@ def membrane_law(scene, m, where):
     return {"law": m["law"], "law_params": dict(m["law_params"] or {})}
 
 
+def _component_key(where, message):
+    """The key a component's construction error is about: a material law's parameter check
+    is about law_params (or nu_xy for the Münsch-Reinhardt positivity), else the entry."""
+    if not where.startswith("[[membrane]]"):
+        return where
+    if message.startswith("material law"):
+        return where + ".law_params"
+    if "nu_xy" in message:
+        return where + ".nu_xy"
+    if "direction" in message:
+        return where + ".direction"
+    return where
+
+
+def finalize_error(scene, message):
+    """`KEY: problem` for an error of Structure.finalize, whose message starts with the
+    component's name: the key of that component's entry."""
+    first = message.splitlines()[0] if message else "cannot build the structure"
+    for sec in ("membrane", "truss", "sliding_cable"):
+        for i, c in enumerate(scene[sec]):
+            if first.startswith(f"{c['name']}: "):
+                return f"{_component_key(f'[[{sec}]] {i}', first)}: {first[len(c['name']) + 2:]}"
+    return first
+
+
 def build_structure(scene, X, groups, comm):
     """Structure with every declared component, support, mass and load (not finalized)."""
     from structure_fenicsx.membrane import Membrane
@@ -133,35 +195,64 @@ def build_structure(scene, X, groups, comm):
     s.gravity = np.asarray(scene["gravity"]["vector"], float)
     s.damping = scene["structure"]["damping"]
     used = np.zeros(N, bool)
+    where = ""
     try:
         for i, m in enumerate(scene["membrane"]):
+            where = f"[[membrane]] {i}"
             cells = group_cells(scene, groups, m["group"], "triangle", f"[[membrane]] {i}.group")
             used[cells.ravel()] = True
             s.add(Membrane(cells, thickness=m["thickness"], density=m["density"], direction=m["direction"],
                            prestress=m["prestress"], name=m["name"], wrinkling=m["wrinkling"],
                            **membrane_law(scene, m, f"[[membrane]] {i}")))
         for i, t in enumerate(scene["truss"]):
+            where = f"[[truss]] {i}"
             cells = group_cells(scene, groups, t["group"], "line", f"[[truss]] {i}.group")
             used[cells.ravel()] = True
             s.add(Truss(cells, E=t["E"], A=t["A"], density=t["density"], prestress=t["prestress"],
                         no_compression=t["no_compression"], name=t["name"]))
         for i, c in enumerate(scene["sliding_cable"]):
+            where = f"[[sliding_cable]] {i}"
             from structure_fenicsx.sliding_cable import SlidingCableComponent
             path = cable_path(scene, groups, N, c, f"[[sliding_cable]] {i}")
             used[path] = True
             s.add(SlidingCableComponent(path, E=c["E"], A=c["A"], density=c["density"], prestress=c["prestress"],
                                         friction=c["friction"], no_compression=c["no_compression"], name=c["name"]))
         for i, sup in enumerate(scene["support"]):
+            where = f"[[support]] {i}"
             s.fix(select_nodes(scene, groups, N, sup, f"[[support]] {i}"), sup["dofs"])
         for i, pm in enumerate(scene["point_mass"]):
+            where = f"[[point_mass]] {i}"
             nodes = select_nodes(scene, groups, N, pm, f"[[point_mass]] {i}")
             mass = pm["mass"] if pm["mass"] is not None else pm["total"] / len(nodes)
             s.add_point_mass(nodes, mass)
             used[nodes] = True
         for i, pl in enumerate(scene["point_load"]):
+            where = f"[[point_load]] {i}"
             s.add_point_load(select_nodes(scene, groups, N, pl, f"[[point_load]] {i}"), pl["force"])
     except SceneError:
         raise
     except ValueError as e:
-        raise SceneError(f"{fname}: {e}") from None
+        raise SceneError(f"{fname}: {_component_key(where, str(e))}: {str(e).splitlines()[0]}") from None
     return s, used
+
+
+def check_initial_state(scene, structure):
+    """SceneError naming [structure].initial_state unless its file is a saved state of this
+    structure (an npz with `u` of shape (nodes, 3), finite); read without pickles."""
+    rel = scene["structure"]["initial_state"]
+    if not rel:
+        return
+    fname = scene["_file"]
+    path = resolve_path(scene, rel, "[structure].initial_state")
+    try:
+        with np.load(path, allow_pickle=False) as d:
+            if "u" not in d.files:
+                raise ValueError("not a saved structural state (no displacement 'u')")
+            U = d["u"]
+    except Exception as e:   # noqa: BLE001 (a damaged or foreign file: any failure is its problem)
+        raise SceneError(f"{fname}: [structure].initial_state: {rel}: {str(e).splitlines()[0] if str(e) else type(e).__name__}") from None
+    if U.shape != (structure.state.N, 3):
+        raise SceneError(f"{fname}: [structure].initial_state: {rel} holds {U.shape} displacements, the "
+                         f"structure has {structure.state.N} nodes")
+    if not np.isfinite(U).all():
+        raise SceneError(f"{fname}: [structure].initial_state: {rel} holds non-finite displacements")

@@ -51,7 +51,10 @@ class Simulation:
             except SceneError:
                 raise
             except ValueError as e:
-                raise SceneError(f"{scene['_file']}: {e}") from None
+                from .build_structure import finalize_error
+                raise SceneError(f"{scene['_file']}: {finalize_error(scene, str(e))}") from None
+            from .build_structure import check_initial_state
+            check_initial_state(scene, self.structure)
         if scene["rock"] or scene["wall"]:
             if not scene["rock"]:
                 raise SceneError(f"{scene['_file']}: [[wall]]: walls without rocks do nothing")
