@@ -8,10 +8,10 @@ import numpy as np
 
 from .scene import SceneError, resolve_path
 
-# The largest structure a scene may request, refused before anything is allocated: the
-# dolfinx forms, the global nodal state and the DEM's triangle set take of the order of 1 kB
-# per node, so 10^6 nodes need ~1 GB, and the explicit step (limited by the smallest element)
-# would take ~1 s per step at that size.
+# The largest structure a scene may request, refused before anything is allocated: the set-up
+# (mesh, dolfinx forms and vectors, nodal state, DEM triangle set) takes ~4 kB per node (max
+# RSS of `rockfall check` on a 300 x 300 rectangle: 561 MB, against 199 MB on 16 x 16), so
+# 10^6 nodes need ~4 GB before the run allocates its outputs.
 MAX_MESH_NODES = 1_000_000
 
 

@@ -69,8 +69,8 @@ def run_scene(tmp_path, text, sets=()):
 def test_shallow_initial_overlap_is_booked_as_contact_energy(tmp_path, what):
     """First energy row: strain = the Hertz energy 8/15 E* sqrt(R*) delta^(5/2) of the initial
     overlap (to 1e-6: the row is printed with 10 digits); the run then keeps its balance
-    within 2 % of the energy in motion (measured: 0.02 % on the rigid walls and between the
-    rocks, 1.1 % on the light, deformable net, where the weak coupling's step error shows),
+    within 2 % of the energy in motion (measured: 0.02 % on the rigid walls, 0.4 % between
+    the rocks, 1.1 % on the light, deformable net, where the weak coupling's step error shows),
     far from the +100 % at the first step that stopped the runs without a net when the
     initial contact energy was missing from the first row."""
     text, e_star, r_star = SCENES[what]

@@ -90,3 +90,49 @@ def test_missing_mesh_file_and_dt_above_stable(tmp_path):
 def test_docs_are_generated_from_the_schema():
     with open(os.path.join(ROOT, "docs", "scene.md")) as f:
         assert f.read() == schema_markdown(), "docs/scene.md is stale: run .venv/bin/python -m coupling.scene_docs"
+
+
+def test_every_numeric_key_states_its_accepted_range():
+    """Each number, vector and integer key carries a range check, and docs/scene.md shows it."""
+    from coupling.scene import ARRAYS, TABLES, Range
+    md = schema_markdown()
+    for group in (TABLES, ARRAYS):
+        for sec, schema in group.items():
+            for k, spec in schema.items():
+                if spec.kind in ("float", "int", "vec3", "vec2", "ints2", "ints", "float_or_str", "params"):
+                    assert isinstance(spec.check, Range), (sec, k)
+                    assert spec.check.text in md, (sec, k)
+
+
+@pytest.mark.parametrize("extra,match", [
+    # every vector element must be finite (a NaN used to pass as a blow-up at step 0)
+    ("[time]\nend = 1.0\n[[rock]]\nradius = 0.1\nmass = 1.0\nposition = [0, nan, 0]\n", r"\[\[rock\]\] 0\.position: must be finite"),
+    # an integer too large for a float in a float key (used to raise OverflowError)
+    ("[time]\nend = 1" + "0" * 400 + "\n", r"\[time\]\.end: must be finite"),
+    # node ids beyond int64 (used to raise OverflowError in numpy)
+    ("[time]\nend = 1.0\n[[support]]\nnodes = [99999999999999999999999]\n[[rock]]\nradius = 0.1\nmass = 1.0\nposition = [0, 1, 0]\n",
+     r"\[\[support\]\] 0\.nodes: an integer of 23 digits is out of range"),
+    # an array-of-tables key given a scalar (used to raise TypeError)
+    ("rock = 5\n[time]\nend = 1.0\n", r"\[\[rock\]\]: must be an array of tables \(got 5\)"),
+    # the range bounds: just inside passes, just outside is refused (below)
+    ("[time]\nend = 1.0\n[[rock]]\nradius = 1.0e4\nmass = 1.0\nposition = [0, 1e6, 0]\n", None),
+    ("[time]\nend = 1.0\n[[rock]]\nradius = 1.01e4\nmass = 1.0\nposition = [0, 0, 0]\n", r"\[\[rock\]\] 0\.radius: must be in \[0\.0001, 10000\] \(got 10100\)"),
+    ("[time]\nend = 1.0\n[[rock]]\nradius = 1.0\nmass = 1.0\nposition = [0, 1.01e6, 0]\n", r"\[\[rock\]\] 0\.position: every element's magnitude must be <= 1e\+06"),
+])
+def test_values_checked_where_read(tmp_path, extra, match):
+    if match is None:
+        load_scene(write(tmp_path, extra))
+        return
+    with pytest.raises(SceneError, match=match):
+        load_scene(write(tmp_path, extra))
+
+
+def test_set_on_a_value_and_deep_nesting(tmp_path):
+    with pytest.raises(SceneError, match=r"--set: time\.end\.x: time\.end is a value \(0\.01\), not a table"):
+        load_scene(write(tmp_path, NET), ["time.end.x=1"])
+    with pytest.raises(SceneError, match=r"not valid TOML for a scene: arrays or tables nested too deeply"):
+        load_scene(write(tmp_path, "x = " + "[" * 5000 + "]" * 5000 + "\n" + NET))
+    with pytest.raises(SceneError, match=r"line 4: not valid UTF-8 \(byte 0xff\)"):
+        p = tmp_path / "u.toml"
+        p.write_bytes(b"[time]\nend = 1.0\n[scene]\nname = \"\xff\"\n")
+        load_scene(str(p))
