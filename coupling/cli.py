@@ -6,9 +6,11 @@
     rockfall sweep SCENE.toml --vary KEY=V1,V2,... [--vary ...] [--out DIR] [--jobs N]
 
 With no SCENE, `rockfall run` runs the embedded default scene. Every problem prints one line
-`rockfall: error: ...` on stderr (no traceback unless --debug): exit 2 for a scene or input
-problem, 3 for a run stopped (a blow-up, the energy check, an interrupt; outputs so far are
-kept), 4 for an internal error (a bug: please report it with the --debug output).
+`rockfall: error: ...` on stderr (no traceback unless --debug, which every sub-command takes):
+exit 2 for a scene or input problem (SceneError; also ValueError and OSError, which the
+project's constructors and file readers raise for bad arguments), 3 for a run stopped (a
+blow-up, the energy check, an interrupt; outputs so far are kept), 4 for any other exception
+(a bug: please report it with the --debug output). See docs/input-checks.md.
 
 BLAS/OpenMP thread pools are pinned to one thread (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS,
 MKL_NUM_THREADS, unless the user set them) before numpy is imported: a threaded BLAS
