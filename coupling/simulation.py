@@ -56,7 +56,10 @@ class Simulation:
             except SceneError:
                 raise
             except ValueError as e:
-                raise SceneError(f"{scene['_file']}: {e}") from None
+                from .build_structure import finalize_error
+                raise SceneError(f"{scene['_file']}: {finalize_error(scene, str(e))}") from None
+            from .build_structure import check_initial_state
+            check_initial_state(scene, self.structure)
         if scene["rock"] or scene["wall"]:
             if not scene["rock"]:
                 raise SceneError(f"{scene['_file']}: [[wall]]: walls without rocks do nothing")
@@ -64,6 +67,9 @@ class Simulation:
             self.dem = build_dem(scene, self.X, self.groups)
         if self.dem is not None and self.structure is not None and scene["membrane"]:
             self._add_net_to_dem()
+        if self.dem is not None:
+            from .build_dem import check_initial_overlaps
+            check_initial_overlaps(scene, self.dem)
         self._choose_dt()
 
     # -- set-up -----------------------------------------------------------------------
@@ -182,6 +188,10 @@ class Simulation:
                 raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
             self.subcycles = int(sub)
         self.n_steps = int(math.ceil(t["end"] / dt - 1e-9))
+        from .scene import check_run_size
+        check_run_size(sc, dt, self.n_steps, self.subcycles, stable,
+                       min(binding, key=binding.get) if binding else "the DEM contact step",
+                       self.structure is not None)
         self.strong = None
         if strong:
             from .strong_coupling import StrongCoupling
