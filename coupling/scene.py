@@ -226,8 +226,8 @@ TABLES = {
         "relax_mass_scaling": Key("bool", True, "-", "relax with fictitious masses on the nodes of members stiffer than the membranes (ropes, the sliding cable), so the relaxation step is the membranes' (T092: 30 150 steps instead of 93 500; the equilibrium does not depend on the masses, but with friction or several equilibria the relaxation path picks the state: T092 has two, its net's lower part bowed +-9 cm in z, and this one lies 0.9 J lower)", None),
         "dead_load": Key("str", "relax", "-", "how `relax = true` finds the dead-load equilibrium: \"relax\" dynamic relaxation; \"static\" Newton static solve through every component's tangent (sliding-cable friction as a fixed point of the stick/slip state, a regularised start from the unstressed state; an error if it fails); \"auto\" the static solve, falling back to relaxation with a message when it fails; \"polish\" relaxation to relax_tolerance, then the static solve from there (the relaxation's equilibrium, closed to static_tolerance). summary.json's dead_load says which ran, its residual, potential energy and wall time (docs/static.md)",
                          choices=("relax", "static", "auto", "polish")),
-        "static_tolerance": Key("float", 1e-8, "-", "static solve: ||residual||_2 <= this x ||gravity + loads||_2 (or Newton stalled at round-off)", positive),
-        "static_load_steps": Key("int", 1, "-", "static solve: apply the dead load in this many equal steps (the friction state is brought to equilibrium at each)", positive),
+        "static_tolerance": Key("float", 1e-8, "-", "static solve: ||residual||_2 <= this x ||gravity + loads||_2 (or Newton stalled at round-off)", Range(1e-15, 1)),
+        "static_load_steps": Key("int", 1, "-", "static solve: apply the dead load in this many equal steps (the friction state is brought to equilibrium at each)", Range(1, 10**4)),
         "initial_state": Key("str", None, "-", "start from a saved structural state (deadload.npz of an earlier run with relax = true) instead of the mesh's reference state"),
     },
     "barrier": {
