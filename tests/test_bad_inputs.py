@@ -195,6 +195,13 @@ def test_threads_pinned_unless_set():
 @pytest.mark.parametrize("path", sorted(glob.glob(os.path.join(ROOT, "demos", "*.toml"))),
                          ids=lambda p: os.path.basename(p))
 def test_demo_scenes_pass_check(path, capfd):
+    """Every demo passes check; one whose user law is code (law_file) is checked without
+    running it, so its stable steps and dt are said to be not computed."""
     code, out, err = run_cli(capfd, ["check", path])
     assert code == 0, err
-    assert re.search(r"dt: \S+ s \((auto|given)\), steps: \d+", out), out
+    from coupling.scene import load_scene
+    if any(m["law_file"] for m in load_scene(path)["membrane"]):
+        assert "not run by check: [[membrane]] 0.law_file" in out, out
+        assert "stable steps and dt: not computed" in out, out
+    else:
+        assert re.search(r"dt: \S+ s \((auto|given)\), steps: \d+", out), out
