@@ -4,7 +4,7 @@
 # sees python3-dolfinx), with this project installed in editable mode. Idempotent and quiet.
 set -euo pipefail
 cd "$(dirname "$0")"
-PKGS="python3-dolfinx python3-numba python3-gmsh python3-pytest python3-matplotlib python3-tqdm
+PKGS="python3-dolfinx python3-numba python3-gmsh python3-pytest python3-matplotlib python3-tqdm python3-scipy
       python3-venv python3-pip python3-setuptools python3-wheel openmpi-bin"
 missing=""
 for p in $PKGS; do

@@ -81,3 +81,32 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
             ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True); ax.legend(fontsize=7)
             fig.savefig(os.path.join(out, "energy.png"), dpi=110); plt.close(fig); made.append("energy.png")
     return made
+
+
+def plot_reactions(out):
+    """reactions.png: the resultant reaction force [kN] of each support group over time (raw,
+    and CFC-filtered dashed if reactions_filtered.csv exists; per-anchor columns thin).
+    Returns the list of files made."""
+    rp = os.path.join(out, "reactions.csv")
+    if not os.path.exists(rp):
+        return []
+    r = read_csv(rp)
+    if not r["t"]:
+        return []
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fp = os.path.join(out, "reactions_filtered.csv")
+    rf = read_csv(fp) if os.path.exists(fp) else None
+    fig, ax = plt.subplots(figsize=(7, 4))
+    for c in list(r)[1::3]:
+        g = c[:-3]
+        node = "." in g
+        mag = np.linalg.norm(np.array([r[g + ".F" + a] for a in "xyz"]), axis=0)
+        line, = ax.plot(r["t"], mag / 1e3, lw=0.6 if node else 1.4, label=None if node else g)
+        if rf is not None and not node:
+            magf = np.linalg.norm(np.array([rf[g + ".F" + a] for a in "xyz"]), axis=0)
+            ax.plot(rf["t"], magf / 1e3, "--", color=line.get_color(), lw=1.0, label=g + " (filtered)")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("reaction resultant [kN]"); ax.grid(True); ax.legend(fontsize=7)
+    fig.savefig(os.path.join(out, "reactions.png"), dpi=110); plt.close(fig)
+    return ["reactions.png"]

@@ -89,6 +89,11 @@ TABLES = {
         "xdmf_interval": Key("float", 0.0, "s", "time between XDMF frames, rounded to a multiple of `interval`; 0: every output row (dolfinx rewrites the whole XDMF file at each frame, so many frames cost time growing with their number)", nonneg),
         "plots": Key("bool", True, "-", "write PNG plots at the end"),
         "progress": Key("bool", True, "-", "progress bar on a terminal"),
+        "reactions": Key("str", "anchors", "-", "reactions.csv (docs/outputs.md): \"groups\": the reaction force of each [[support]] entry; \"anchors\": also of each node of a support whose group is a point group and that no membrane uses (each rope anchor, each post foot); \"none\": no file",
+                         choices=("anchors", "groups", "none")),
+        "force_filter_cfc": Key("float", 60.0, "-", "SAE J211 / ISO 6487 channel frequency class of the zero-phase filter applied after the run to forces.csv and reactions.csv (forces_filtered.csv, reactions_filtered.csv, peak_forces_filtered in summary.json; docs/outputs.md); not applied when output.interval is too long for the class; 0: no filtering", nonneg),
+        "rock_frames": Key("bool", True, "-", "write rocks.pvd + rocks/*.vtu: every rock's spheres for ParaView at the structure.xdmf frame times (docs/outputs.md)"),
+        "contacts": Key("bool", False, "-", "write contacts.csv: the contact force and cumulative impulse on each rock per partner (net, wall, rock) at each output row (docs/outputs.md)"),
         "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.pkl, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none", nonneg),
     },
     "checks": {
@@ -138,6 +143,7 @@ TABLES = {
         "top_anchor_offset": Key("float", 4.0, "m", "top-rope roller and anchors beyond the outer posts (assumed)", positive),
         "roller": Key("bool", True, "-", "a deflection roller on the first side of the top rope (paper Fig. 3A)"),
         "slope_mesh_size": Key("float", 3.0, "m", "triangle size of the rigid slope wall", positive),
+        "elements_per_member": Key("int", 1, "-", "truss elements per post and per retention and lateral rope (more spread the mass along the member and resolve its axial waves; a post's interior nodes have no bending stiffness: it resists only axial load)", positive),
     },
     "mesh": {
         "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net), \"barrier\" (the attenuator of [barrier], meshed by gmsh) or \"file\" (gmsh .msh with physical groups)",
@@ -202,6 +208,11 @@ ARRAYS = {
     "point_load": {
         **NODE_SELECT,
         "force": Key("vec3", REQUIRED, "N", "constant force on each node"),
+    },
+    "probe": {
+        "name": Key("str", None, "-", "probe name in probes.csv (default: probe<i>); probes.csv has the displacement and velocity of its nodes at each output row (docs/outputs.md)"),
+        **NODE_SELECT,
+        "point": Key("vec3", None, "m", "the node nearest to this point of the reference mesh (instead of group or nodes)"),
     },
     "rock": {
         "name": Key("str", None, "-", "rock name (default: rock<i>)"),

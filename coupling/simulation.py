@@ -339,6 +339,11 @@ class Simulation:
         x_old, v_old = loop["x_old"], loop["v_old"]
         prev_cols, warned = loop["prev_cols"], loop["warned"]
         start = loop["step"]
+        # the optional outputs (coupling/output_observer.py): reactions, probes, rock frames,
+        # contacts, filtered forces
+        from .output_observer import make_observers
+        self._output_every, self._xdmf_every = every, xdmf_every
+        observers = make_observers(self, loop.get("observers") if restart is not None else None)
         xdmf = None
         if s is not None and sc["output"]["xdmf"] and any(hasattr(c, "mesh") for c in s.components):
             from structure_fenicsx.output import XdmfWriter
@@ -362,7 +367,8 @@ class Simulation:
                 np.copyto(v_old, itf.v)
             loop.update(step=at_step, peak=peak, max_u=max_u, max_err=max_err, e0=e0, scale=scale, dem_e=dem_e,
                         x_old=x_old, v_old=v_old, prev_cols=prev_cols, warned=warned,
-                        wall=loop_wall0 + time.perf_counter() - t0)
+                        wall=loop_wall0 + time.perf_counter() - t0,
+                        observers={ob.name: ob.state() for ob in observers})
             ckpt.save(self, loop, out, ck_dir)
 
         self._signalled = None
@@ -419,6 +425,8 @@ class Simulation:
                             out.forces.row([t_n] + row)
                         if xdmf is not None and step % xdmf_every == 0:
                             xdmf.write(t_n)
+                    for ob in observers:
+                        ob.at_output(t_n, step)
                     try:
                         self._check_balance(err, cols, prev_cols, step, t_n, warned)
                     except RunStopped as e:
@@ -470,11 +478,15 @@ class Simulation:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()
                 summary["final_velocities"][name] = dem.vel[i].tolist()
+        for ob in observers:
+            ob.close(summary)
         out.write_summary(summary)
         out.close()
         if sc["output"]["plots"] and self.rank == 0:
             from .plots import make_plots
             make_plots(self.out, sc["gravity"]["vector"])
+            from .plots import plot_reactions
+            plot_reactions(self.out)
         if stop is not None:
             raise RunStopped(stop)
         return summary

@@ -434,6 +434,56 @@ class DemSystem:
         ids = np.unique(self.triangle_touched_nodes(set_id))
         return ids, self.triangle_sets[set_id].node_force[ids].copy()
 
+    def partner_forces(self):
+        """Contact forces (N) on each rock by partner after the last step, from what the step
+        already left (no contact pass; for outputs, not called by the step):
+        [(rock index, partner name, force (3,))], partners with a zero force left out.
+
+        - a triangle set (the net, a triangle wall): minus the sum of its node forces
+          (triangle_node_forces); with several rocks each touched node goes to the rock with
+          the nearest sphere surface (exact unless two rocks touch the same triangles);
+        - the rest of the rock's contact force (its force minus m g and the sets' share)
+          goes to its one other partner: the plane one of its spheres touches or the rock
+          it touches (sphere-sphere contact list); with several such partners at once the
+          sum is reported under their names joined by "+"."""
+        if self._dirty:
+            self._pack()
+        nr = len(self.rocks)
+        fc = self.force - self.mass[:, None] * self.gravity[None, :]
+        rest = fc.copy()
+        out = []
+        for ts in self.triangle_sets:
+            ids = np.unique(ts.touched_nodes())
+            if not len(ids):
+                continue
+            f = ts.node_force[ids]
+            if nr == 1:
+                owner = np.zeros(len(ids), np.int64)
+            else:
+                d = np.linalg.norm(ts.x[ids][:, None, :] - self.sph_x[None, :, :], axis=2) - self.sph_r[None, :]
+                owner = self.sph_rock[np.argmin(d, axis=1)]
+            for i in range(nr):
+                F = -f[owner == i].sum(axis=0)
+                if np.any(F != 0.0):
+                    out.append((i, ts.name, F))
+                    rest[i] -= F
+        others = [set() for _ in range(nr)]
+        if len(self.planes):
+            act = self.plane_active
+            for p, pl in enumerate(self.planes):
+                for i in np.unique(self.sph_rock[act[:, p]]):
+                    others[i].add(pl.name)
+        off, nj = self._ss_h[0], self._ss_h[1]
+        if len(nj):
+            si = np.repeat(np.arange(len(off) - 1), np.diff(off))
+            for a, b in zip(self.sph_rock[si], self.sph_rock[nj]):
+                others[a].add(self.rocks[b][2])
+                others[b].add(self.rocks[a][2])
+        for i in range(nr):
+            if others[i]:
+                out.append((i, "+".join(sorted(others[i])), rest[i].copy()))
+        return out
+
     @property
     def positions(self):
         """Centres of mass (n_rocks, 3) m (copy)."""

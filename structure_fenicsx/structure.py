@@ -343,6 +343,30 @@ class Structure:
         r = np.where(self.free, 0.0, r).reshape(-1, 3).sum(axis=0)
         return self.comm.allreduce(r, op=MPI.SUM)
 
+    def group_reactions(self, groups, recompute=True):
+        """Support reaction forces [N] per node set: (len(groups), 3), the same on every rank
+        (collective; one allreduce for all sets).
+
+        groups: a list of (nodes, dofs) with nodes global ids and dofs a string of 'xyz'
+        letters: set k sums, over its nodes, the components of r = f_int - f_grav - f_load -
+        f_ext (the force the supports exert ON the structure) on its listed directions that
+        are held. A held direction listed by two sets counts in both. recompute: assemble
+        f_int at the current displacement (as `reactions`); False: use the f_int of the last
+        step, i.e. the reactions at that step's start t_n with the interface force of t_n
+        (what a run's output row at t_n reports; no assembly, the state is left untouched)."""
+        st = self.state
+        if recompute:
+            self.internal_force()
+        r = np.where(self.free, 0.0, st.f_int - self.f_grav - self.f_load - st.f_ext).reshape(-1, 3)
+        out = np.zeros((len(groups), 3))
+        for k, (nodes, dofs) in enumerate(groups):
+            own, loc = st.owned_mask(np.asarray(nodes, dtype=np.int64))
+            cols = ["xyz".index(ch) for ch in dofs]
+            out[k, cols] = r[loc][:, cols].sum(axis=0)
+        if self.comm.size > 1:
+            out = self.comm.allreduce(out, op=MPI.SUM)
+        return out
+
     def total_mass(self):
         """Total lumped mass [kg] of all components and point masses (collective)."""
         return self.state.sum(float(self.state.m.sum()) / 3.0)

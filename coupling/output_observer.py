@@ -1,0 +1,86 @@
+"""The optional run outputs (reactions, probes, rock frames for ParaView, contacts, filtered
+forces) behind one small interface, so the run loop calls a list of them.
+
+An observer is built from the Simulation and its output folder and lives for one `run`:
+
+    open(out, sim, saved)   saved: what its `state()` returned at the checkpoint a restart
+                            continues from (files are cut back to their sizes then and
+                            appended to), or None for a fresh run (files written anew)
+    at_output(t, step)      at each output row, at time t = step * dt [s] (collective: every
+                            rank calls it; only rank 0 writes)
+    state()                 a picklable dict kept in the checkpoint's loop record
+    close(summary)          at the end: close files, add its entries to the summary dict
+
+`make_observers(sim, saved)` returns the ones the scene enables, in the order they run (the
+force filter last: it reads the finished CSV files of the others).
+"""
+import csv
+import os
+
+
+class CsvOut:
+    """A CSV file of fixed columns on rank 0 (rows flushed as written), appendable on restart:
+    `size` (bytes, from `tell()` at a checkpoint) cuts the file back to it and appends."""
+
+    def __init__(self, path, columns, enabled=True, size=None):
+        self.enabled = enabled
+        self.path = path
+        if not enabled:
+            return
+        if size is not None and os.path.exists(path):
+            with open(path, "r+b") as f:
+                f.truncate(size)
+            self.f = open(path, "a", newline="")
+            self.w = csv.writer(self.f)
+        else:
+            self.f = open(path, "w", newline="")
+            self.w = csv.writer(self.f)
+            self.w.writerow(columns)
+            self.f.flush()
+
+    def row(self, values):
+        if self.enabled:
+            self.w.writerow([v if isinstance(v, str) else f"{v:.10g}" for v in values])
+            self.f.flush()
+
+    def tell(self):
+        return self.f.tell() if self.enabled else None
+
+    def close(self):
+        if self.enabled and not self.f.closed:
+            self.f.close()
+
+
+class OutputObserver:
+    """Base: no state, nothing to add to the summary."""
+    name = "observer"
+
+    def open(self, out, sim, saved=None):
+        self.out, self.sim = out, sim
+
+    def at_output(self, t, step):
+        pass
+
+    def state(self):
+        return {}
+
+    def close(self, summary):
+        pass
+
+
+def make_observers(sim, saved=None):
+    """The observers the scene enables, opened (collective). saved: {name: state} from a
+    checkpoint's loop record, or None."""
+    from .reactions_output import ReactionsOutput
+    from .probes import ProbesOutput
+    from .rock_vtk import RockFrames
+    from .contacts_output import ContactsOutput
+    from .signal_filter import FilteredForces
+    saved = saved or {}
+    obs = []
+    for cls in (ReactionsOutput, ProbesOutput, RockFrames, ContactsOutput, FilteredForces):
+        if cls.enabled(sim):
+            ob = cls()
+            ob.open(sim.out, sim, saved.get(cls.name))
+            obs.append(ob)
+    return obs
