@@ -1,15 +1,16 @@
 """contacts.csv (opt-in: [output].contacts = true): the contact force [N] on each rock by each
 partner at each output row, and the partner's cumulative impulse on it [N s]:
 
-    t, rock, partner, Fx, Fy, Fz, Jx, Jy, Jz
+    t, rock, partner, Fx, Fy, Fz, impulse, Jx, Jy, Jz      (impulse = |J|)
 
 partner: a triangle set (the net: "net"; a triangle wall by its name), a plane wall by its
 name, another rock by its name (see DemSystem.partner_forces for how shares are found and
 when two partners are reported together). F is the force of the last DEM step (the force of
 t_n that rocks.csv's row at t_n continues with); J = sum over every DEM step (sub-steps
 included) of F_k h, the impulse that velocity Verlet gives the rock: with no other force,
-m (v_after - v_before) = J to round-off. A row is written for every pair that has touched
-since the start (its J stays after the contact ends).
+m (v_after - v_before) = J to round-off when the contact begins and ends within the run. A
+row is written for every pair that has touched since the start (its J stays after the
+contact ends).
 
 The DEM step itself is untouched: the observer wraps the DemSystem instance's `step` to add
 up the impulses after each step, only when the option is on. The strong coupling scheme
@@ -20,7 +21,7 @@ import numpy as np
 from .output_observer import CsvOut, OutputObserver
 from .scene import SceneError
 
-COLUMNS = ["t", "rock", "partner", "Fx", "Fy", "Fz", "Jx", "Jy", "Jz"]
+COLUMNS = ["t", "rock", "partner", "Fx", "Fy", "Fz", "impulse", "Jx", "Jy", "Jz"]
 
 
 class ContactsOutput(OutputObserver):
@@ -67,7 +68,7 @@ class ContactsOutput(OutputObserver):
     def at_output(self, t, step):
         for (rock, partner), J in self.impulse.items():
             F = self.force.get((rock, partner), np.zeros(3))
-            self.csv.row([t, rock, partner] + F.tolist() + J.tolist())
+            self.csv.row([t, rock, partner] + F.tolist() + [float(np.linalg.norm(J))] + J.tolist())
 
     def state(self):
         return {"size": self.csv.tell(), "impulse": {k: v.copy() for k, v in self.impulse.items()}}

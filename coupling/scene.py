@@ -325,6 +325,9 @@ def _cross_checks(sc, fname):
             need_one(f"[[{sec}]] {i}", s, "group", "nodes")
     for i, s in enumerate(sc["sliding_cable"]):
         need_one(f"[[sliding_cable]] {i}", s, "group", "nodes")
+    for i, p in enumerate(sc["probe"]):
+        if sum(p.get(k) is not None for k in ("nodes", "group", "point")) != 1:
+            raise SceneError(f"{fname}: [[probe]] {i}: give exactly one of 'nodes', 'group' and 'point'")
     for i, s in enumerate(sc["point_mass"]):
         need_one(f"[[point_mass]] {i}", s, "mass", "total")
     for i, s in enumerate(sc["support"]):

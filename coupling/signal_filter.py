@@ -98,6 +98,9 @@ class FilteredForces(OutputObserver):
         info = {"class": f"CFC {cfc:g}", "design_corner_hz": DESIGN_FACTOR * cfc,
                 "minus_3db_hz": None, "sample_rate_hz": 1.0 / dt, "applied": False, "reason": None}
         summary["force_filter"] = info
+        summary["peak_forces_filtered"] = None          # set below when the filter applies
+        if self.sim.scene["support"] and self.sim.scene["output"]["reactions"] != "none":
+            summary["peak_reactions_filtered"] = None
         try:
             design(cfc, dt)
         except ValueError as e:
@@ -105,6 +108,9 @@ class FilteredForces(OutputObserver):
             return
         info["minus_3db_hz"] = minus_3db(cfc, dt)
         info["applied"] = True
+        summary["peak_forces_filtered"] = {}
+        if "peak_reactions_filtered" in summary:
+            summary["peak_reactions_filtered"] = {}
         if self.sim.rank != 0:
             return
         src = os.path.join(self.out, "forces.csv")
