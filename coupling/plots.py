@@ -84,8 +84,9 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
 
 
 def plot_reactions(out):
-    """reactions.png: the resultant reaction force [kN] of each support group over time (raw,
-    and CFC-filtered dashed if reactions_filtered.csv exists; per-anchor columns thin).
+    """reactions.png: the resultant reaction force [kN] over time; top: each support group,
+    raw (thin) and CFC-filtered (thick) if reactions_filtered.csv exists; bottom (if the file
+    has per-anchor columns): each anchor / post foot, filtered if available.
     Returns the list of files made."""
     rp = os.path.join(out, "reactions.csv")
     if not os.path.exists(rp):
@@ -98,15 +99,29 @@ def plot_reactions(out):
     import matplotlib.pyplot as plt
     fp = os.path.join(out, "reactions_filtered.csv")
     rf = read_csv(fp) if os.path.exists(fp) else None
-    fig, ax = plt.subplots(figsize=(7, 4))
-    for c in list(r)[1::3]:
-        g = c[:-3]
-        node = "." in g
-        mag = np.linalg.norm(np.array([r[g + ".F" + a] for a in "xyz"]), axis=0)
-        line, = ax.plot(r["t"], mag / 1e3, lw=0.6 if node else 1.4, label=None if node else g)
-        if rf is not None and not node:
-            magf = np.linalg.norm(np.array([rf[g + ".F" + a] for a in "xyz"]), axis=0)
-            ax.plot(rf["t"], magf / 1e3, "--", color=line.get_color(), lw=1.0, label=g + " (filtered)")
-    ax.set_xlabel("t [s]"); ax.set_ylabel("reaction resultant [kN]"); ax.grid(True); ax.legend(fontsize=7)
+
+    def resultant(table, g):
+        return np.linalg.norm(np.array([table[g + ".F" + a] for a in "xyz"]), axis=0) / 1e3
+
+    names = [c[:-3] for c in list(r)[1::3]]
+    groups = [g for g in names if "." not in g]
+    nodes = [g for g in names if "." in g]
+    fig, axes = plt.subplots(2 if nodes else 1, 1, figsize=(8, 7 if nodes else 4), squeeze=False, sharex=True)
+    ax = axes[0, 0]
+    for g in groups:
+        line, = ax.plot(r["t"], resultant(r, g), lw=0.5 if rf else 1.4, alpha=0.5 if rf else 1.0,
+                        label=g + (" (raw)" if rf else ""))
+        if rf is not None:
+            ax.plot(rf["t"], resultant(rf, g), color=line.get_color(), lw=1.6, label=g + " (filtered)")
+    ax.set_ylabel("group reaction [kN]"); ax.grid(True); ax.legend(fontsize=7)
+    if nodes:
+        ax = axes[1, 0]
+        src = rf if rf is not None else r
+        for g in nodes:
+            ax.plot(src["t"], resultant(src, g), lw=1.0, label=g)
+        ax.set_ylabel("anchor reaction [kN]" + (" (filtered)" if rf is not None else ""))
+        ax.grid(True); ax.legend(fontsize=6, ncol=4)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
     fig.savefig(os.path.join(out, "reactions.png"), dpi=110); plt.close(fig)
     return ["reactions.png"]
