@@ -143,7 +143,7 @@ TABLES = {
         "top_anchor_offset": Key("float", 4.0, "m", "top-rope roller and anchors beyond the outer posts (assumed)", positive),
         "roller": Key("bool", True, "-", "a deflection roller on the first side of the top rope (paper Fig. 3A)"),
         "slope_mesh_size": Key("float", 3.0, "m", "triangle size of the rigid slope wall", positive),
-        "elements_per_member": Key("int", 1, "-", "truss elements per post and per retention and lateral rope (more spread the mass along the member and resolve its axial waves; a post's interior nodes have no bending stiffness: it resists only axial load)", positive),
+        "elements_per_member": Key("int", 1, "-", "truss elements per post and per retention and lateral rope (more spread the mass along the member and resolve its axial waves; a post's interior nodes have no bending stiffness: a post of several elements in compression folds at them, as T092's do with 2; see docs/outputs.md)", positive),
     },
     "mesh": {
         "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net), \"barrier\" (the attenuator of [barrier], meshed by gmsh) or \"file\" (gmsh .msh with physical groups)",
