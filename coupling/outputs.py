@@ -32,6 +32,7 @@ ROCK_COLUMNS = ["t", "rock", "x", "y", "z", "vx", "vy", "vz", "wx", "wy", "wz"]
 # the kinds of files rockfall writes in an output folder: what --overwrite may delete
 OUTPUT_SUFFIXES = (".csv", ".json", ".npz", ".pkl", ".xdmf", ".h5", ".png", ".log",
                    ".vtk", ".vtu", ".pvtu", ".vtp", ".pvd")
+OUTPUT_FOLDERS = ("rocks",)        # sub-folders of outputs (coupling.rock_vtk's frames)
 
 
 class CsvTable:
@@ -141,12 +142,37 @@ def default_folder(scene, root="out"):
     return os.path.join(root, name)
 
 
-def _is_output(entry):
+def _is_output(entry, dir_fd=None):
     if entry.is_symlink():
         return True                      # a link is removed itself, never followed
+    if entry.name in OUTPUT_FOLDERS and entry.is_dir(follow_symlinks=False):
+        return all(_is_output(e) and not e.is_dir(follow_symlinks=False) for e in _entries(entry.name, dir_fd))
     if not entry.is_file(follow_symlinks=False):
         return False
     return TEMP_PATTERN.match(entry.name) is not None or entry.name.lower().endswith(OUTPUT_SUFFIXES)
+
+
+def _entries(name, dir_fd):
+    """The entries of the sub-folder `name` of the folder open as dir_fd (not through a link)."""
+    fd = os.open(name, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_NOFOLLOW", 0), dir_fd=dir_fd)
+    try:
+        return list(os.scandir(fd))
+    finally:
+        os.close(fd)
+
+
+def _remove_entry(e, dir_fd):
+    """Unlink a file or link of the folder open as dir_fd; an output sub-folder with its files."""
+    if e.name in OUTPUT_FOLDERS and not e.is_symlink() and e.is_dir(follow_symlinks=False):
+        fd = os.open(e.name, os.O_RDONLY | getattr(os, "O_DIRECTORY", 0) | getattr(os, "O_NOFOLLOW", 0), dir_fd=dir_fd)
+        try:
+            for sub in os.scandir(fd):
+                os.unlink(sub.name, dir_fd=fd)
+        finally:
+            os.close(fd)
+        os.rmdir(e.name, dir_fd=dir_fd)
+    else:
+        os.unlink(e.name, dir_fd=dir_fd)
 
 
 def prepare_folder(out, overwrite=False):
@@ -165,12 +191,12 @@ def prepare_folder(out, overwrite=False):
             names = ", ".join(e.name for e in entries[:3]) + (", ..." if len(entries) > 3 else "")
             raise ValueError(f"--out {out}: the output folder is not empty ({names}); pass --overwrite to "
                              f"replace its outputs, or --restart {out} to continue its run")
-        foreign = [e.name for e in entries if not _is_output(e)]
+        foreign = [e.name for e in entries if not _is_output(e, fd)]
         if foreign:
             raise ValueError(f"--out {out}: --overwrite deletes only rockfall outputs, and {foreign[0]!r} "
                              f"is not one (a folder or another kind of file); remove it or choose another folder")
         for e in entries:
-            os.unlink(e.name, dir_fd=fd)
+            _remove_entry(e, fd)
     finally:
         os.close(fd)
 

@@ -89,3 +89,47 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
             ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True); ax.legend(fontsize=7)
             _save(fig, out, "energy.png"); plt.close(fig); made.append("energy.png")
     return made
+
+
+def plot_reactions(out):
+    """reactions.png: the resultant reaction force [kN] over time; top: each support group,
+    raw (thin) and CFC-filtered (thick) if reactions_filtered.csv exists; bottom (if the file
+    has per-anchor columns): each anchor / post foot, filtered if available.
+    Returns the list of files made."""
+    rp = os.path.join(out, "reactions.csv")
+    if not os.path.exists(rp):
+        return []
+    r = read_csv(rp)
+    if not r["t"]:
+        return []
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fp = os.path.join(out, "reactions_filtered.csv")
+    rf = read_csv(fp) if os.path.exists(fp) else None
+
+    def resultant(table, g):
+        return np.linalg.norm(np.array([table[g + ".F" + a] for a in "xyz"]), axis=0) / 1e3
+
+    names = [c[:-3] for c in list(r)[1::3]]
+    groups = [g for g in names if "." not in g]
+    nodes = [g for g in names if "." in g]
+    fig, axes = plt.subplots(2 if nodes else 1, 1, figsize=(8, 7 if nodes else 4), squeeze=False, sharex=True)
+    ax = axes[0, 0]
+    for g in groups:
+        line, = ax.plot(r["t"], resultant(r, g), lw=0.5 if rf else 1.4, alpha=0.5 if rf else 1.0,
+                        label=g + (" (raw)" if rf else ""))
+        if rf is not None:
+            ax.plot(rf["t"], resultant(rf, g), color=line.get_color(), lw=1.6, label=g + " (filtered)")
+    ax.set_ylabel("group reaction [kN]"); ax.grid(True); ax.legend(fontsize=7)
+    if nodes:
+        ax = axes[1, 0]
+        src = rf if rf is not None else r
+        for g in nodes:
+            ax.plot(src["t"], resultant(src, g), lw=1.0, label=g)
+        ax.set_ylabel("anchor reaction [kN]" + (" (filtered)" if rf is not None else ""))
+        ax.grid(True); ax.legend(fontsize=6, ncol=4)
+    axes[-1, 0].set_xlabel("t [s]")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "reactions.png"), dpi=110); plt.close(fig)
+    return ["reactions.png"]
