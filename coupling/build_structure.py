@@ -143,14 +143,17 @@ def build_structure(scene, X, groups, comm):
         for i, t in enumerate(scene["truss"]):
             cells = group_cells(scene, groups, t["group"], "line", f"[[truss]] {i}.group")
             used[cells.ravel()] = True
-            s.add(Truss(cells, E=t["E"], A=t["A"], density=t["density"], prestress=t["prestress"],
-                        no_compression=t["no_compression"], name=t["name"]))
+            cls, law = truss_law(scene, t, f"[[truss]] {i}")
+            s.add(cls(cells, A=t["A"], density=t["density"], prestress=t["prestress"],
+                      no_compression=t["no_compression"], name=t["name"], **law, **truss_rest(t)))
         for i, c in enumerate(scene["sliding_cable"]):
             from structure_fenicsx.sliding_cable import SlidingCableComponent
             path = cable_path(scene, groups, N, c, f"[[sliding_cable]] {i}")
             used[path] = True
             s.add(SlidingCableComponent(path, E=c["E"], A=c["A"], density=c["density"], prestress=c["prestress"],
-                                        friction=c["friction"], no_compression=c["no_compression"], name=c["name"]))
+                                        friction=c["friction"], no_compression=c["no_compression"], name=c["name"],
+                                        **cable_options(c)))
+        add_surface_loads(scene, groups, s)
         for i, sup in enumerate(scene["support"]):
             s.fix(select_nodes(scene, groups, N, sup, f"[[support]] {i}"), sup["dofs"])
         for i, pm in enumerate(scene["point_mass"]):
@@ -165,3 +168,77 @@ def build_structure(scene, X, groups, comm):
     except ValueError as e:
         raise SceneError(f"{fname}: {e}") from None
     return s, used
+
+
+def truss_law(scene, t, where):
+    """(component class, keyword arguments) of a [[truss]] entry's law: the linear bar from E,
+    a registered truss law with law_params, or the elastic-plastic brake (Brake)."""
+    from structure_fenicsx import material_laws
+    fname = scene["_file"]
+    if t["law"] == "linear" and t["law_params"] is None:
+        from structure_fenicsx.truss import Truss
+        return Truss, {"E": t["E"]}
+    if "E" in t["_given"]:
+        raise SceneError(f"{fname}: {where}.E: give the law's parameters in law_params when law = {t['law']!r}")
+    if t["law"] not in material_laws.names("truss"):
+        raise SceneError(f"{fname}: {where}.law: unknown truss law {t['law']!r} "
+                         f"(known: {', '.join(material_laws.names('truss'))})")
+    law = {"law": t["law"], "law_params": dict(t["law_params"] or {})}
+    if material_laws.get(t["law"], "truss").plastic:
+        from structure_fenicsx.brake import Brake
+        return Brake, law
+    from structure_fenicsx.truss import Truss
+    return Truss, law
+
+
+def truss_rest(t):
+    """The rest-state keywords of a [[truss]] entry, only those given (a drawn truss builds
+    exactly as before)."""
+    out = {}
+    if t["unstretched_length"] is not None:
+        out["unstretched_length"] = t["unstretched_length"]
+    if t["initial_strain"] != 0.0:
+        out["initial_strain"] = t["initial_strain"]
+    return out
+
+
+def cable_options(c):
+    """unstretched_length / friction_rule of a [[sliding_cable]] entry, only when given."""
+    out = {}
+    if c["unstretched_length"] is not None:
+        out["unstretched_length"] = c["unstretched_length"]
+    if c["friction_rule"] != "bisector":
+        out["friction_rule"] = c["friction_rule"]
+    return out
+
+
+def add_surface_loads(scene, groups, s):
+    """[[pressure]] (dead: constant nodal loads; follower: a FollowerPressure component) and
+    [[line_load]] (dead nodal loads) on the structure being built."""
+    from structure_fenicsx.pressure import FollowerPressure, dead_pressure_forces
+    from structure_fenicsx.truss import line_load_forces
+    fname = scene["_file"]
+    X = s.state.X
+    mem_nodes = set()
+    for m in scene["membrane"]:
+        mem_nodes.update(np.unique(groups[m["group"]][1]).tolist() if m["group"] in groups else [])
+    for i, p in enumerate(scene["pressure"]):
+        where = f"[[pressure]] {i}"
+        cells = group_cells(scene, groups, p["group"], "triangle", where + ".group")
+        if not set(np.unique(cells).tolist()) <= mem_nodes:
+            raise SceneError(f"{fname}: {where}.group: {p['group']!r} has nodes outside every [[membrane]] "
+                             "(a pressure loads a membrane's triangles)")
+        if p["follower"]:
+            s.add(FollowerPressure(cells, p["pressure"], towards=p["towards"], name=f"pressure{i}"))
+        else:
+            f = dead_pressure_forces(X[cells], p["pressure"], direction=p["direction"], towards=p["towards"])
+            s.add_point_load(cells.ravel(), f.reshape(-1, 3))
+    truss_nodes = set()
+    for t in scene["truss"]:
+        truss_nodes.update(np.unique(groups[t["group"]][1]).tolist() if t["group"] in groups else [])
+    for i, q in enumerate(scene["line_load"]):
+        where = f"[[line_load]] {i}"
+        cells = group_cells(scene, groups, q["group"], "line", where + ".group")
+        if not set(np.unique(cells).tolist()) <= truss_nodes:
+            raise SceneError(f"{fname}: {where}.group: {q['group']!r} has nodes outside every [[truss]]")
+        s.add_point_load(cells.ravel(), line_load_forces(X[cells], q["force"]).reshape(-1, 3))

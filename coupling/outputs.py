@@ -2,7 +2,8 @@
 
 rocks.csv   t, rock, x, y, z, vx, vy, vz, wx, wy, wz   (centre of mass; angular velocity, world frame)
 energy.csv  t, kinetic_rocks, kinetic_structure, strain, gravity_potential, dissipated,
-            external_work, balance_error
+            external_work, balance_error, then the parts of strain and dissipated
+            (coupling.simulation.Simulation.energy_part_names)
 forces.csv  t, then one column per rope/post/cable component: its largest axial force [N]
 summary.json, PNG plots (plots.py), structure.xdmf (structure_fenicsx.output).
 
@@ -41,14 +42,14 @@ class CsvTable:
 class RunOutputs:
     """Opens the CSV files in `out` (rank 0 only) and writes rows."""
 
-    def __init__(self, out, force_columns, rank=0):
+    def __init__(self, out, force_columns, rank=0, energy_columns=()):
         self.out = out
         self.rank = rank
         on = rank == 0
         if on:
             os.makedirs(out, exist_ok=True)
         self.rocks = CsvTable(os.path.join(out, "rocks.csv"), ROCK_COLUMNS, on)
-        self.energy = CsvTable(os.path.join(out, "energy.csv"), ENERGY_COLUMNS, on)
+        self.energy = CsvTable(os.path.join(out, "energy.csv"), ENERGY_COLUMNS + list(energy_columns), on)
         self.forces = CsvTable(os.path.join(out, "forces.csv"), ["t"] + list(force_columns), on)
 
     def write_summary(self, summary):

@@ -6,12 +6,14 @@ velocity.png    v_z and v_y over time (Fig. 15)
 angular_velocity.png  the angular velocity components and magnitude (Fig. 14)
 rope_forces.png largest axial force per rope/post/cable component
 energy.png      energy terms and the balance error
+energy_budget.png  where the energy went, stacked: kinetic, strain by component, dissipation
+                by mechanism, against the energy supplied (energy_budget)
 """
 import os
 
 import numpy as np
 
-from .outputs import read_csv
+from .outputs import ENERGY_COLUMNS, read_csv
 
 
 def free_fall(p0, v0, g, t):
@@ -76,8 +78,53 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
         if e["t"]:
             fig, ax = plt.subplots(figsize=(7, 4))
             for k, v in e.items():
-                if k != "t":
+                if k in ENERGY_COLUMNS[1:]:
                     ax.plot(e["t"], v, label=k)
             ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True); ax.legend(fontsize=7)
             fig.savefig(os.path.join(out, "energy.png"), dpi=110); plt.close(fig); made.append("energy.png")
+    made += energy_budget(out)
     return made
+
+
+def budget_series(energy):
+    """The stacked energy budget from energy.csv columns ({name: list}): (t, [(label, values)])
+    of the non-negative parts where the energy went (kinetic, strain by component, dissipation
+    by mechanism), and the supplied energy (work of loads + potential energy released) as a
+    reference line."""
+    t = np.asarray(energy["t"], dtype=float)
+    parts = [("kinetic rocks", energy["kinetic_rocks"]), ("kinetic structure", energy["kinetic_structure"])]
+    split = [k for k in energy if ":" in k or k.startswith(("strain_", "dissipated_"))]
+    if not split:         # an older run: the totals only
+        split = ["strain", "dissipated"]
+    parts += [(k, energy[k]) for k in split]
+    parts = [(k, np.asarray(v, dtype=float)) for k, v in parts]
+    g = np.asarray(energy["gravity_potential"], dtype=float)
+    supplied = np.asarray(energy["external_work"], dtype=float) - (g - g[0])
+    return t, parts, supplied
+
+
+def energy_budget(out):
+    """energy_budget.png: the energy budget of a run stacked over time (`budget_series`).
+    Returns the list of files written ([] without energy.csv or rows)."""
+    ep = os.path.join(out, "energy.csv")
+    if not os.path.exists(ep):
+        return []
+    e = read_csv(ep)
+    if not e["t"]:
+        return []
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    t, parts, supplied = budget_series(e)
+    e0 = sum(v[0] for _, v in parts)
+    parts = [(k, v) for k, v in parts if np.nanmax(np.abs(v), initial=0.0) > 0]
+    fig, ax = plt.subplots(figsize=(8, 4.5))
+    if parts:
+        ax.stackplot(t, *[np.nan_to_num(v) for _, v in parts], labels=[k for k, _ in parts])
+    ax.plot(t, supplied + e0, "k--", lw=1.2, label="initial energy + supplied")
+    ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    ax.set_title("energy budget")
+    fig.tight_layout()
+    fig.savefig(os.path.join(out, "energy_budget.png"), dpi=110); plt.close(fig)
+    return ["energy_budget.png"]

@@ -9,8 +9,9 @@ types are errors. `schema_markdown()` renders this schema as the reference table
 Sections
 - `[scene]`, `[time]`, `[gravity]`, `[output]`, `[coupling]`, `[dem]`, `[structure]`: tables.
 - `[mesh]`: the structure's nodes and cells (a generator or a gmsh file) with named groups.
-- `[[membrane]]`, `[[truss]]`, `[[sliding_cable]]`, `[[support]]`, `[[point_mass]]`,
-  `[[point_load]]`, `[[rock]]`, `[[wall]]`: arrays of tables, any number (zero included).
+- `[[membrane]]`, `[[truss]]`, `[[sliding_cable]]`, `[[pressure]]`, `[[line_load]]`,
+  `[[support]]`, `[[point_mass]]`, `[[point_load]]`, `[[rock]]`, `[[wall]]`: arrays of
+  tables, any number (zero included).
 """
 import math
 import os
@@ -173,11 +174,15 @@ ARRAYS = {
     "truss": {
         "name": Key("str", None, "-", "component name (default: truss<i>)"),
         "group": Key("str", REQUIRED, "-", "line group of [mesh]"),
-        "E": Key("float", REQUIRED, "Pa", "Young's modulus", positive),
+        "E": Key("float", None, "Pa", "Young's modulus of the default linear law (required unless law and law_params are given)", positive),
         "A": Key("float", REQUIRED, "m2", "cross-section area", positive),
         "density": Key("float", 7850.0, "kg/m3", "density", positive),
         "prestress": Key("float", 0.0, "Pa", "2nd PK prestress"),
         "no_compression": Key("bool", False, "-", "a slack element carries no force (ropes)"),
+        "law": Key("str", "linear", "-", "truss law by name (structure_fenicsx.material_laws: linear, bilinear, brake, or one registered by a membrane's law_file); other than linear, its parameters go in law_params and E must not be given. \"brake\": elastic-plastic energy absorber (law_params E, plateau_force [N], hardening [N], hardening_type; docs/loads-and-brakes.md)"),
+        "law_params": Key("params", None, "SI", "the law's parameters, e.g. { E = 1e11, plateau_force = 5e4 } (units as the law documents)"),
+        "unstretched_length": Key("float", None, "m", "rest length of the whole group (each element's rest length is its drawn length times unstretched_length / drawn length; a rope drawn straight with more length sags); default: as drawn", positive),
+        "initial_strain": Key("float", 0.0, "-", "Green-Lagrange strain offset in the law, S = S_pre + S_law(eps + initial_strain): axial force E A initial_strain at the drawn geometry for the linear law"),
     },
     "sliding_cable": {
         "name": Key("str", None, "-", "component name (default: cable<i>)"),
@@ -189,6 +194,20 @@ ARRAYS = {
         "prestress": Key("float", 0.0, "Pa", "2nd PK prestress"),
         "friction": Key("float", 0.25, "-", "friction coefficient at every interior node", nonneg),
         "no_compression": Key("bool", True, "-", "a slack rope carries nothing"),
+        "unstretched_length": Key("float", None, "m", "unstretched rope length (shared by the chains in proportion to their drawn lengths); default: the drawn path length", positive),
+        "friction_rule": Key("str", "bisector", "-", "normal force of the friction law at a node: \"bisector\" (the resultant's component along the angle bisector; capstan limit exp(mu phi)) or \"resultant\" (the paper's literal |N_a e_a - N_b e_b|; limit exp(mu phi / sqrt(1 - mu^2)))",
+                             choices=("bisector", "resultant")),
+    },
+    "pressure": {
+        "group": Key("str", REQUIRED, "-", "triangle group of [mesh] (the triangles of a [[membrane]])"),
+        "pressure": Key("float", REQUIRED, "Pa", "pressure: force per area along the normal (or along direction)"),
+        "follower": Key("bool", False, "-", "true: along the CURRENT normal, per current area (assembled each step); false: a dead load along the reference normal or direction, per reference area"),
+        "direction": Key("vec3", None, "-", "dead load only: a fixed direction instead of the reference normal", nonzero_vec),
+        "towards": Key("vec3", None, "-", "orient each triangle's normal to the side of this vector (default: the right-hand rule of the triangle's node order)", nonzero_vec),
+    },
+    "line_load": {
+        "group": Key("str", REQUIRED, "-", "line group of [mesh] (the elements of a [[truss]])"),
+        "force": Key("vec3", REQUIRED, "N/m", "dead force per drawn length"),
     },
     "support": {
         **NODE_SELECT,
@@ -319,6 +338,14 @@ def _cross_checks(sc, fname):
     for i, s in enumerate(sc["support"]):
         if not s["dofs"] or any(ch not in "xyz" for ch in s["dofs"]) or len(set(s["dofs"])) != len(s["dofs"]):
             raise SceneError(f"{fname}: [[support]] {i}.dofs: must be letters of xyz without repeats (got {s['dofs']!r})")
+    for i, t in enumerate(sc["truss"]):
+        if t["law"] == "linear" and t["law_params"] is None and t["E"] is None:
+            raise SceneError(f"{fname}: [[truss]] {i}.E: required (or give law and law_params)")
+        if "unstretched_length" in t["_given"] and "initial_strain" in t["_given"]:
+            raise SceneError(f"{fname}: [[truss]] {i}.initial_strain: give unstretched_length or initial_strain, not both")
+    for i, p in enumerate(sc["pressure"]):
+        if p["follower"] and p["direction"] is not None:
+            raise SceneError(f"{fname}: [[pressure]] {i}.direction: a follower pressure acts along the current normal (no direction)")
     for i, w in enumerate(sc["wall"]):
         if w["type"] == "triangles" and not w.get("group"):
             raise SceneError(f"{fname}: [[wall]] {i}.group: a triangle wall needs a group of [mesh]")

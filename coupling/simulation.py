@@ -225,6 +225,43 @@ class Simulation:
         total = k_r + k_s + strain + grav + diss - work
         return [k_r, k_s, strain, grav, diss, work], total
 
+    def energy_part_names(self):
+        """Names of the energy.csv columns after balance_error: the parts of `strain` (each
+        structural component `strain:<name>`, the rocks' contact springs `strain_contacts`),
+        then of `dissipated` (`dissipated_damping`, `rope_friction:<cable>`,
+        `plastic_work:<brake>`, `dissipated_contact_normal`, `dissipated_contact_friction`).
+        Each group sums to its total (to round-off)."""
+        strain, diss = self._part_components()
+        names = [f"strain:{c.name}" for c in strain]
+        if self.dem is not None:
+            names.append("strain_contacts")
+        if self.structure is not None:
+            names.append("dissipated_damping")
+        names += [f"{getattr(c, 'dissipation_kind', 'dissipated')}:{c.name}" for c in diss]
+        if self.dem is not None:
+            names += ["dissipated_contact_normal", "dissipated_contact_friction"]
+        return names
+
+    def _part_components(self):
+        comps = self.structure.components if self.structure is not None else []
+        return ([c for c in comps if not getattr(c, "is_load", False)],
+                [c for c in comps if hasattr(c, "dissipated")])
+
+    def _energy_parts(self, e_struct, dem_energy):
+        """The values of `energy_part_names` at this output row [J]."""
+        strain, diss = self._part_components()
+        vals = [e_struct["strain_by"][c.name] for c in strain] if e_struct else []
+        nan = float("nan")
+        if self.dem is not None:
+            vals.append(dem_energy["elastic"] if dem_energy else 0.0)
+        if self.structure is not None:
+            vals.append(e_struct["dissipated_by"]["damping"])
+            vals += [e_struct["dissipated_by"][c.name] for c in diss]
+        if self.dem is not None:
+            vals += [dem_energy.get("dissipated_normal", nan), dem_energy.get("dissipated_friction", nan)] \
+                if dem_energy else [0.0, 0.0]
+        return vals
+
     # -- dead load ----------------------------------------------------------------------
     def prepare_structure(self):
         """Start state of the structure: a saved state, or the dead-load equilibrium found by
@@ -333,7 +370,7 @@ class Simulation:
                         scale=0.0, dem_e=dem.energy_balance() if dem is not None else None,
                         x_old=x_old, v_old=v_old, prev_cols=None, warned=[], wall=0.0,
                         deadload=deadload, restarts=0)
-            out = RunOutputs(self.out, force_cols, self.rank)
+            out = RunOutputs(self.out, force_cols, self.rank, self.energy_part_names())
         peak, max_u, max_err = loop["peak"], loop["max_u"], loop["max_err"]
         e0, scale, dem_e = loop["e0"], loop["scale"], loop["dem_e"]
         x_old, v_old = loop["x_old"], loop["v_old"]
@@ -404,7 +441,7 @@ class Simulation:
                     scale = max(scale, cols[0] + cols[1] + abs(cols[2]) + abs(cols[4]) + abs(cols[5]))
                     err = (total - e0) / max(scale, 1e-30)
                     max_err = max(max_err, abs(err))
-                    out.energy.row([t_n] + cols + [err])
+                    out.energy.row([t_n] + cols + [err] + self._energy_parts(e_s, dem_e))
                     if s is not None:
                         U = s.displacement()
                         self._check_structure(U, s, step, t_n)

@@ -535,14 +535,18 @@ class DemSystem:
 
     def energy_balance(self):
         """dict of kinetic, potential, elastic, dissipated, work_on_triangles and their sum
-        (J); the sum is conserved up to the integration error."""
+        (J); the sum is conserved up to the integration error. Also dissipated_normal and
+        dissipated_friction, whose sum is dissipated (normal dashpots, Coulomb slip)."""
         k = self.kinetic_energy()
         p = self.potential_energy()
         el = self.contact_elastic_energy
-        d = self.dissipated_energy
+        dn = self.dissipated_normal
+        df = self.dissipated_friction
+        d = dn + df                                   # = dissipated_energy
         w = self.contact_work
         return {"kinetic": k, "potential": p, "elastic": el, "dissipated": d,
-                "work_on_triangles": w, "total": k + p + el + d + w}
+                "work_on_triangles": w, "total": k + p + el + d + w,
+                "dissipated_normal": dn, "dissipated_friction": df}
 
     def recommended_time_step(self, impact_speed=None, steps_per_contact=50):
         """(dt s, reasons dict): see dem.time_step.recommended_time_step."""

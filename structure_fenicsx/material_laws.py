@@ -43,6 +43,12 @@ truss:
   linear                   St. Venant-Kirchhoff bar: E [Pa]. psi = E/2 eps^2 (the default).
   bilinear                 stiffening rope (slack wires straighten, then the strand works):
                            E1 [Pa] up to eps_k [-] (> 0), E2 [Pa] beyond; C1 energy.
+  brake                    elastic-plastic energy absorber (a rope brake), built as
+                           structure_fenicsx.brake.Brake: E [Pa] (elastic slope EA/L),
+                           plateau_force [N] (the sliding force), hardening [N] (>= 0, dN per
+                           unit plastic strain, default 0), hardening_type "isotropic" |
+                           "kinematic". Axial force N = E A (e - e_p), e the engineering
+                           strain, |N - X| <= N_p + H alpha (return mapping per element).
 
 User laws
 ---------
@@ -119,10 +125,15 @@ class MaterialLaw:
     E = 0 and at a small tensile strain, whichever is stiffer, evaluated symbolically)."""
 
     def __init__(self, name, kind, params, psi=None, stress=None, constants=None, check=None,
-                 tangent0=None, doc=""):
+                 tangent0=None, doc="", plastic=False):
         if kind not in KINDS:
             raise ValueError(f"material law {name!r}: kind must be one of {KINDS}, got {kind!r}")
-        if (psi is None) == (stress is None):
+        # an elastic-plastic truss law (the brake) has state: its force comes from a return
+        # mapping per element (structure_fenicsx.brake), not from psi or S(E)
+        self.plastic = bool(plastic)
+        if self.plastic and (kind != "truss" or psi is not None or stress is not None or tangent0 is None):
+            raise ValueError(f"material law {name!r}: a plastic law is a truss law with tangent0 and no psi/stress")
+        if not self.plastic and (psi is None) == (stress is None):
             raise ValueError(f"material law {name!r}: give exactly one of psi (energy) or stress")
         names = [p.name for p in params]
         if len(set(names)) != len(names):
@@ -228,13 +239,13 @@ _REGISTRY = {k: {} for k in KINDS}
 
 
 def register(name, psi=None, stress=None, params=(), kind="membrane", constants=None, check=None,
-             tangent0=None, doc="", overwrite=False):
+             tangent0=None, doc="", overwrite=False, plastic=False):
     """Register a law (see the module doc) and return it. Re-registering an existing name is
     an error unless `overwrite=True` (built-in names are never overwritten)."""
     if not isinstance(name, str) or not name:
         raise ValueError(f"material law name must be a non-empty string, got {name!r}")
     law = MaterialLaw(name, kind, params, psi=psi, stress=stress, constants=constants, check=check,
-                      tangent0=tangent0, doc=doc)
+                      tangent0=tangent0, doc=doc, plastic=plastic)
     reg = _REGISTRY[kind]
     if name in reg and (not overwrite or name in _BUILTIN.get(kind, ())):
         raise ValueError(f"a {kind} material law named {name!r} is already registered")
@@ -376,5 +387,14 @@ register("bilinear", kind="truss", psi=_bilin_psi, tangent0=lambda p: max(p["E1"
                  Parameter("E2", doc="modulus above the knee strain", **_MOD),
                  Parameter("eps_k", "-", "knee strain (Green-Lagrange)", lower=0.0)],
          doc="bilinear elastic rope (stiffening)")
+
+register("brake", kind="truss", plastic=True, tangent0=lambda p: p["E"],
+         params=[Parameter("E", doc="elastic modulus (unloading slope E A / L)", **_MOD),
+                 Parameter("plateau_force", "N", "axial force at which the brake slides", lower=0.0),
+                 Parameter("hardening", "N", "force increase per unit plastic strain", default=0.0,
+                           lower=0.0, lower_inclusive=True),
+                 Parameter("hardening_type", "-", "'isotropic' or 'kinematic'", default="isotropic",
+                           choices=("isotropic", "kinematic"))],
+         doc="elastic-plastic brake: elastic slope, force plateau, optional hardening")
 
 _BUILTIN = {k: frozenset(v) for k, v in _REGISTRY.items()}

@@ -1240,11 +1240,15 @@ class SlidingCableComponent:
     ~1.3 kg/m against the net's and foot weights' masses).
 
     Parameters (SI): E [Pa], A [m2], density [kg/m3], prestress [Pa], friction mu [-] at every
-    interior node (scalar or one per interior node), no_compression.
+    interior node (scalar or one per interior node), no_compression, unstretched_length [m]
+    (default the drawn path length), friction_rule: the kernel's normal force of the friction
+    law, "bisector" (default) or "resultant" (`SlidingCable`'s friction_normal).
     """
 
+    dissipation_kind = "rope_friction"       # what `dissipated` books (energy.csv column)
+
     def __init__(self, path, E, A, density, prestress=0.0, friction=0.0, no_compression=True,
-                 unstretched_length=None, name="cable"):
+                 unstretched_length=None, name="cable", friction_rule="bisector"):
         path = np.asarray(path)
         if path.ndim != 1 or not np.issubdtype(path.dtype, np.integer):
             raise ValueError(f"{name}: path must be a list of node ids")
@@ -1257,6 +1261,8 @@ class SlidingCableComponent:
         self.name = name
         self._args = dict(E=E, A=A, rho=density, prestress=prestress, mu=friction,
                           no_compression=no_compression, unstretched_length=unstretched_length, name=name)
+        if friction_rule != "bisector":
+            self._args["friction_normal"] = friction_rule
         self.state = None
 
     def node_ids(self):

@@ -317,19 +317,29 @@ class Structure:
         u_save = st.u.copy()
         st.u[:] = u_n
         strain = 0.0
+        strain_by = {}
         for c in self.components:
             c.pull_displacement()
-            strain += c.strain_energy()
+            strain_by[c.name] = c.strain_energy()
+            strain += strain_by[c.name]
         st.u[:] = u_save
         grav = -st.sum(float(np.dot(self.f_grav, u_n)))
+        # the parts of `dissipated`: mass-proportional damping, then per component (sliding
+        # cable friction, brake plastic work)
+        dissipated_by = {"damping": self.dissipated - self._dissip_tail}
+        dissipated_by.update((c.name, c.dissipated()) for c in self.components if hasattr(c, "dissipated"))
         dissip = self.dissipated - self._dissip_tail + sum(
             c.dissipated() for c in self.components if hasattr(c, "dissipated"))
         work = self.external_work - self._work_tail[0]
+        follower = [c.load_work() for c in self.components if hasattr(c, "load_work")]
+        if follower:       # loads assembled each step (follower pressure): their work
+            work = work + sum(follower)
         iwork = self.interface_work - self._work_tail[1]
         return dict(time=self.time - dt, kinetic=kinetic, strain=strain,
                     gravity_potential=grav, dissipated=dissip, external_work=work + iwork,
                     load_work=work, interface_work=iwork,
-                    total=kinetic + strain + grav + dissip - work - iwork)
+                    total=kinetic + strain + grav + dissip - work - iwork,
+                    strain_by=strain_by, dissipated_by=dissipated_by)
 
     def kinetic_energy_half(self):
         st = self.state

@@ -6,6 +6,16 @@ F t = t + grad(u) t; 2nd PK stress S = S_pre + E eps (the default law; any law o
 in compression (S <= 0) carries no force and adds no stiffness (its stress is zero: the
 element drops out, as in the paper's section 4.1.3). The axial force in the current
 configuration is N = S A l / L.
+
+Rest state other than the drawn one (docs/loads-and-brakes.md):
+- `unstretched_length` L_u [m] of the whole group: every element's rest length is its drawn
+  length times s = L_u / sum(L), exactly: the strain is measured from the rest length,
+  eps = (|F t|^2 / s^2 - 1)/2, energy, force and mass are integrals over the rest length
+  (the factor s on the drawn element's measure), and N = S A l / (s L). A rope drawn straight
+  between its anchors with L_u above the span hangs slack and sags under its weight.
+- `initial_strain` eps0 [-]: a strain offset in the law, S = S_pre + S_law(eps + eps0). At the
+  drawn geometry the axial force is A S_law(eps0), = E A eps0 for the linear law (for which
+  it is the prestress E eps0). Psi(eps + eps0) keeps force and energy consistent.
 """
 import numpy as np
 import ufl
@@ -15,17 +25,35 @@ from .fem_component import FemComponent
 from . import material_laws
 
 
-def axial_strain(u, mesh):
+def axial_strain(u, mesh, rest_scale=None):
+    """Green-Lagrange axial strain; with rest_scale s (rest length / drawn length) measured
+    from the rest length: (|F t|^2 / s^2 - 1)/2."""
+    Ft = stretched_tangent(u, mesh)
+    if rest_scale is None:
+        return 0.5 * (ufl.dot(Ft, Ft) - 1.0)
+    return 0.5 * (ufl.dot(Ft, Ft) / rest_scale ** 2 - 1.0)
+
+
+def stretched_tangent(u, mesh):
+    """F t: the unit reference tangent t carried by the motion (|F t| = l / L)."""
     J = ufl.Jacobian(mesh)
     t = ufl.as_vector([J[i, 0] for i in range(3)])
     t = t / ufl.sqrt(ufl.dot(t, t))
-    Ft = t + ufl.grad(u) * t
-    return 0.5 * (ufl.dot(Ft, Ft) - 1.0)
+    return t + ufl.grad(u) * t
+
+
+def line_load_forces(X_cells, q):
+    """Nodal forces (nc, 2, 3) [N] of a dead line load q (3,) [N/m] per drawn length on
+    two-node elements X_cells (nc, 2, 3): half of q L to each end node (exact for P1)."""
+    L = np.linalg.norm(X_cells[:, 1] - X_cells[:, 0], axis=1)
+    f = 0.5 * L[:, None] * np.asarray(q, dtype=float)[None, :]
+    return np.stack([f, f], axis=1)
 
 
 class Truss(FemComponent):
     """Parameters (SI): cells (ne, 2) global node ids; E [Pa]; A [m2]; density rho [kg/m3];
-    prestress S_pre [Pa]; no_compression: a slack element carries nothing.
+    prestress S_pre [Pa]; no_compression: a slack element carries nothing; unstretched_length
+    L_u [m] of the whole group (default: as drawn) or initial_strain eps0 [-] (module doc).
 
     Law: by default the linear (St. Venant-Kirchhoff) bar of modulus E. Or `law="name"` (a
     registered truss law of `material_laws`, or a `MaterialLaw`) with `law_params={...}`, then
@@ -35,8 +63,16 @@ class Truss(FemComponent):
     nodes_per_cell = 2
 
     def __init__(self, cells, E=None, A=None, density=None, prestress=0.0, no_compression=False,
-                 name="truss", law=None, law_params=None):
+                 name="truss", law=None, law_params=None, unstretched_length=None, initial_strain=0.0):
         super().__init__(cells, name)
+        if unstretched_length is not None and (not np.isfinite(unstretched_length) or unstretched_length <= 0):
+            raise ValueError(f"{name}: unstretched_length = {unstretched_length} must be > 0 [m]")
+        if not np.isfinite(initial_strain) or initial_strain <= -0.5:
+            raise ValueError(f"{name}: initial_strain = {initial_strain} must be finite and > -0.5")
+        if unstretched_length is not None and initial_strain != 0.0:
+            raise ValueError(f"{name}: give unstretched_length or initial_strain, not both")
+        self.unstretched_length = None if unstretched_length is None else float(unstretched_length)
+        self.initial_strain = float(initial_strain)
         if law is None:
             if law_params is not None:
                 raise ValueError(f"{name}: law_params given without a law name")
@@ -53,6 +89,9 @@ class Truss(FemComponent):
         if not np.isfinite(prestress):
             raise ValueError(f"{name}: prestress must be finite")
         self.law = material_laws.get(law, "truss")
+        if self.law.plastic and not getattr(self, "accepts_plastic_law", False):
+            raise ValueError(f"{name}: truss law {self.law.name!r} is elastic-plastic: build it as "
+                             "structure_fenicsx.brake.Brake")
         self.law_params = self.law.resolve(law_params)
         self._linear = self.law.name == "linear"
         # small-strain modulus [Pa]: the wave speed of the stable step
@@ -67,15 +106,34 @@ class Truss(FemComponent):
         if len(bad):
             raise ValueError(f"{self.name}: element {bad[0]} (nodes {self.cells[bad[0]].tolist()}) has zero length")
         self.L0 = L
+        # rest-length scale s = L_u / sum(L) (1: as drawn) and the rest lengths [m]
+        self.rest_scale = 1.0 if self.unstretched_length is None else self.unstretched_length / float(L.sum())
+        self.L_rest = L * self.rest_scale
+
+    def _rest_forms(self):
+        """(s, dx): the UFL rest scale (None when as drawn, so the forms of a drawn truss stay
+        exactly as they were) and the one-point measure."""
+        mesh = self.V.mesh
+        s = None if self.unstretched_length is None else fem.Constant(mesh, self.rest_scale)
+        return s, ufl.dx(metadata={"quadrature_degree": 1})
 
     def _forms(self, u, v):
         mesh = self.V.mesh
         self._Spre = fem.Constant(mesh, self.prestress)
         self.law_constants = {k: fem.Constant(mesh, np.asarray(val, dtype=float))
                               for k, val in self.law.constants(self.law_params).items()}
-        eps = axial_strain(u, mesh)
+        rs, dx = self._rest_forms()
+        eps = axial_strain(u, mesh, rs)
         epsv = ufl.variable(eps)
-        S_law, psi_law = self.law.stress_ufl(epsv, self.law_constants)
+        law_strain = epsv
+        if self.initial_strain != 0.0:
+            # S_law(eps + eps0), psi_law(eps + eps0): d/deps of the shifted energy is the stress
+            self._eps0 = fem.Constant(mesh, self.initial_strain)
+            law_strain = epsv + self._eps0
+        if law_strain is epsv:
+            S_law, psi_law = self.law.stress_ufl(epsv, self.law_constants)
+        else:
+            S_law, psi_law = _shifted_law(self.law, epsv, law_strain, self.law_constants)
         S = self._Spre + S_law
         psi = None if psi_law is None else self._Spre * epsv + psi_law
         if self.no_compression:
@@ -85,26 +143,29 @@ class Truss(FemComponent):
                 # energy = integral of S d(eps) from 0: constant once slack (S_pre + S_law <= 0)
                 self._psi_slack = fem.Constant(mesh, self._slack_energy())
                 psi = ufl.conditional(ufl.gt(S_taut, 0.0), psi, self._psi_slack)
-        dx = ufl.dx(metadata={"quadrature_degree": 1})
-        force = self.A * S * ufl.derivative(eps, u, v) * dx
+        # rest-length measure: A s dx (A dx as drawn)
+        A = self.A if rs is None else self.A * rs
+        force = A * S * ufl.derivative(eps, u, v) * dx
         self.has_energy = psi is not None
         if psi is not None:
-            energy = self.A * psi * dx
+            energy = A * psi * dx
         else:   # no energy: a zero form (strain_energy reports NaN)
             energy = fem.Constant(mesh, 0.0) * ufl.dx(domain=mesh)
-        mass = self.density * self.A * ufl.dot(ufl.as_vector((1.0, 1.0, 1.0)), v) * dx
+        mass = self.density * A * ufl.dot(ufl.as_vector((1.0, 1.0, 1.0)), v) * dx
         self._stress_expr = S
         self._force_ufl = force
         return force, energy, mass
 
     def _slack_energy(self):
-        """psi(eps0) at the slack strain eps0 (S_pre + S_law(eps0) = 0, eps0 <= 0) [Pa]."""
+        """psi at the slack strain e_s (S_pre + S_law(e_s + eps_i) = 0) [Pa], eps_i the
+        initial strain."""
         Sp = self.prestress
+        ei = self.initial_strain
         if self._linear:
-            eps0 = -Sp / self.E
-            return Sp * eps0 + 0.5 * self.E * eps0 ** 2
+            eps0 = -Sp / self.E - ei
+            return Sp * eps0 + 0.5 * self.E * (eps0 + ei) ** 2
         law, p = self.law, self.law_params
-        stress = lambda e: Sp + law.evaluate(p, e)              # noqa: E731
+        stress = lambda e: Sp + law.evaluate(p, e + ei)         # noqa: E731
         lo, hi = -0.5, 0.0                                      # Green-Lagrange strain >= -1/2
         if stress(hi) <= 0.0:                                   # slack already at rest: psi(0) = 0
             return 0.0
@@ -116,7 +177,7 @@ class Truss(FemComponent):
         from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
         from ufl.algorithms.apply_derivatives import apply_derivatives
         c = law.literal_constants(p)
-        psi = law.psi(ufl.as_ufl(hi), c)
+        psi = law.psi(ufl.as_ufl(hi + ei), c)
         return Sp * hi + float(apply_derivatives(apply_algebra_lowering(psi)))
 
     def strain_energy(self):
@@ -125,22 +186,33 @@ class Truss(FemComponent):
         return e if self.has_energy else float("nan")
 
     def stable_dt(self):
-        """Element step L/c, c = sqrt((E + max(S_pre, 0))/rho): exact for the lumped 2-node bar."""
-        c = np.sqrt((self.E + max(self.prestress, 0.0)) / self.density)
-        return float(np.min(self.L0) / c)
+        """Element step L/c, c = sqrt((E + max(S_pre, 0))/rho): exact for the lumped 2-node bar.
+
+        With a rest state other than the drawn one: the rest length s L over the wave speed of
+        the tangent at the drawn state, E_t = E max(1, (3 lam^2 - 1)/2) (the linear bar's
+        dN/dlam / A at the rest stretch lam = 1/s, resp. 1 + eps0) plus the stress there."""
+        if self.unstretched_length is None and self.initial_strain == 0.0:
+            c = np.sqrt((self.E + max(self.prestress, 0.0)) / self.density)
+            return float(np.min(self.L0) / c)
+        lam = 1.0 / self.rest_scale if self.initial_strain == 0.0 else np.sqrt(1.0 + 2.0 * max(self.initial_strain, 0.0))
+        Et = self.E * max(1.0, 0.5 * (3.0 * lam * lam - 1.0))
+        S0 = self.prestress + self.E * (0.5 * (lam * lam - 1.0) + max(self.initial_strain, 0.0))
+        c = np.sqrt((Et + max(S0, 0.0)) / self.density)
+        return float(np.min(self.L_rest) / c)
 
     def axial_force(self):
         """Axial force N = S A l / L [N] of every element (input order), all ranks (collective)."""
         x = self.current_cell_coordinates()
         l = np.linalg.norm(x[:, 1] - x[:, 0], axis=1)
         if self._linear:
-            eps = 0.5 * (l ** 2 - self.L0 ** 2) / self.L0 ** 2
-            S = self.prestress + self.E * eps
+            Lr = self.L_rest
+            eps = 0.5 * (l ** 2 - Lr ** 2) / Lr ** 2
+            S = self.prestress + self.E * (eps + self.initial_strain)
             if self.no_compression:
                 S = np.maximum(S, 0.0)
         else:
             S = self._stress_per_cell()
-        return S * self.A * l / self.L0
+        return S * self.A * l / self.L_rest
 
     def _stress_per_cell(self):
         """2nd PK stress [Pa] of every element from the UFL law (input order, all ranks)."""
@@ -156,3 +228,11 @@ class Truss(FemComponent):
         for i, v in zip(comm.allgather(idx), comm.allgather(vals)):
             S[i] = v
         return S
+
+
+def _shifted_law(law, epsv, shifted, c):
+    """(S, psi) of `law` at the strain `shifted` (= epsv + eps0), differentiated in epsv."""
+    if law.psi is not None:
+        psi = law.psi(shifted, c)
+        return ufl.diff(psi, epsv), psi
+    return law.stress(shifted, c), None
