@@ -1,0 +1,80 @@
+"""demos/brake_pressure.toml (a brake and a pressure) and the scene keys it uses."""
+import os
+
+import numpy as np
+import pytest
+
+from coupling.outputs import read_csv
+from coupling.scene import SceneError, load_scene, validate
+from coupling.simulation import Simulation
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+DEMO = os.path.join(ROOT, "demos", "brake_pressure.toml")
+
+
+def test_demo_runs_brakes_yield_and_energy_closes(tmp_path):
+    sc = load_scene(DEMO, ["output.plots=false", "output.checkpoint_interval=0.0", "output.progress=false"])
+    sim = Simulation(sc, out=str(tmp_path))
+    kinds = {c.name: type(c).__name__ for c in sim.structure.components}
+    assert kinds == {"net": "Membrane", "brake_front": "Brake", "brake_back": "Brake", "pressure0": "FollowerPressure"}
+    summary = sim.run()
+    e = read_csv(str(tmp_path / "energy.csv"))
+    # the brakes slid: plastic work booked, and their force stayed at the (hardened) plateau
+    b = sim.structure.components[1]
+    dp = b.plastic_elongation()
+    assert e["plastic_work:brake_front"][-1] > 100.0
+    assert dp.max() > 0
+    cap = 8.0e3 + 2.0e4 * (dp / b.L_rest).max()
+    assert summary["peak_forces"]["brake_front"] <= cap * (1 + 1e-6)
+    assert summary["peak_forces"]["brake_front"] > 0.99 * 8.0e3
+    # symmetric scene: both brakes work alike
+    assert e["plastic_work:brake_back"][-1] == pytest.approx(e["plastic_work:brake_front"][-1], rel=1e-6)
+    # the follower pressure's work is booked as external work and the balance closes
+    assert max(e["external_work"]) > 1e3
+    assert summary["max_energy_balance_error"] < 1e-3
+    sim.destroy()
+
+
+BASE = {"time": {"end": 0.01}, "mesh": {"generator": "rectangle", "size": [2.0, 2.0], "divisions": [4, 4]},
+        "membrane": [{"group": "net"}], "support": [{"group": "edge_v0"}]}
+
+
+def _build(extra):
+    from coupling.build_structure import build_structure, load_mesh
+    from mpi4py import MPI
+    sc = validate({**BASE, **extra}, "s.toml")
+    X, groups = load_mesh(sc)
+    s, _ = build_structure(sc, X, groups, MPI.COMM_WORLD)
+    return s
+
+
+def test_scene_keys_reach_the_components():
+    s = _build({"sliding_cable": [{"group": "line_u0", "friction_rule": "resultant", "unstretched_length": 1.99}],
+                "truss": [{"group": "line_u1", "A": 1e-4, "E": 1e11, "initial_strain": 1e-3}]})
+    s.finalize()
+    cab, tr = s.components[2], s.components[1]
+    assert cab.cable.friction_normal == "resultant" and cab.cable.L == 1.99
+    assert tr.initial_strain == 1e-3
+    assert np.allclose(tr.axial_force(), 1e11 * 1e-4 * 1e-3, rtol=1e-10)
+    s.destroy()
+
+
+@pytest.mark.parametrize("extra, msg", [
+    ({"truss": [{"group": "line_u1", "A": 1e-4, "law": "bogus", "law_params": {"E": 1.0}}]},
+     "unknown truss law 'bogus' (known: bilinear, brake, linear)"),
+    ({"truss": [{"group": "line_u1", "A": 1e-4}]}, "[[truss]] 0.E: required"),
+    ({"truss": [{"group": "line_u1", "A": 1e-4, "law": "brake", "E": 1e9, "law_params": {"E": 1e9, "plateau_force": 1.0}}]},
+     "[[truss]] 0.E: give the law's parameters in law_params"),
+    ({"truss": [{"group": "line_u1", "A": 1e-4, "law": "brake", "law_params": {"E": 1e9}}]},
+     "parameter 'plateau_force'"),
+    ({"truss": [{"group": "line_u1", "A": 1e-4, "E": 1e9, "unstretched_length": 2.0, "initial_strain": 0.1}]},
+     "give unstretched_length or initial_strain, not both"),
+    ({"sliding_cable": [{"group": "line_u0", "friction_rule": "tangent"}]}, "friction_rule: must be one of bisector, resultant"),
+    ({"pressure": [{"group": "net", "pressure": 1.0, "follower": True, "direction": [0, 1, 0]}]}, "no direction"),
+    ({"pressure": [{"group": "line_u0", "pressure": 1.0}]}, "holds lines, expected triangles"),
+    ({"line_load": [{"group": "line_u0", "force": [0, -1.0, 0]}]}, "nodes outside every [[truss]]"),
+])
+def test_bad_keys_are_one_line_errors(extra, msg):
+    with pytest.raises(SceneError) as e:
+        _build(extra)
+    assert msg in str(e.value) and "\n" not in str(e.value)
