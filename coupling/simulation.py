@@ -192,7 +192,8 @@ class Simulation:
             for c in self.structure.components:
                 kind = type(c).__name__
                 count = len(c.cells) if hasattr(c, "cells") else len(c.path)
-                unit = {"Membrane": "triangles", "Truss": "elements"}.get(kind, "path nodes")
+                unit = {"Membrane": "triangles", "Truss": "elements", "Brake": "elements",
+                        "FollowerPressure": "triangles"}.get(kind, "path nodes")
                 d["components"].append({"name": c.name, "kind": kind, unit: int(count),
                                         "stable_dt": self.limits.get(f"structure:{c.name}")})
             d["structure_mass_kg"] = self.structure.total_mass()

@@ -78,3 +78,32 @@ def test_bad_keys_are_one_line_errors(extra, msg):
     with pytest.raises(SceneError) as e:
         _build(extra)
     assert msg in str(e.value) and "\n" not in str(e.value)
+
+
+def test_restart_continues_the_brakes_and_the_pressure(tmp_path):
+    """Stopped after the brakes began to slide and restarted: the brakes' plastic state comes
+    back through the checkpoint (structure displacement and plastic work as uninterrupted to
+    1e-12; the follower pressure's work to round-off: its previous evaluation point is rebuilt
+    from u and v)."""
+    from coupling.simulation import RunStopped
+    sets = ["time.end=0.16", "output.plots=false", "output.progress=false", "output.checkpoint_interval=0.05"]
+
+    def go(out, **kw):
+        sim = Simulation(load_scene(DEMO, sets), out=str(out))
+        try:
+            sim.run(progress=False, **kw)
+            return sim.structure.displacement(), read_csv(str(out / "energy.csv"))
+        finally:
+            sim.destroy()
+
+    U0, e0 = go(tmp_path / "full")
+    out = tmp_path / "cut"
+    with pytest.raises(RunStopped, match="--restart"):
+        go(out, stop_after=0.08)
+    U1, e1 = go(out, restart=str(out))
+    assert e0["plastic_work:brake_front"][len(e0["t"]) // 2] > 0       # sliding before the cut
+    assert np.abs(U1 - U0).max() <= 1e-12 * np.abs(U0).max()
+    assert e1["t"] == e0["t"]
+    for k in ("plastic_work:brake_front", "plastic_work:brake_back", "strain:net"):
+        assert np.allclose(e1[k], e0[k], rtol=1e-9, atol=0), k
+    assert np.allclose(e1["external_work"], e0["external_work"], rtol=1e-9, atol=0)

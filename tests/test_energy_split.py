@@ -112,10 +112,10 @@ def test_parts_sum_to_totals_to_round_off(tmp_path, monkeypatch):
     sim.destroy()
 
 
-def test_existing_totals_do_not_depend_on_the_split(tmp_path):
-    """The totals are computed as before: the same run with and without the per-component
-    dicts in Structure.energies gives the same balance (the first eight columns are the
-    contract; their values are compared byte for byte against main in the report)."""
+def test_budget_stack_meets_the_supplied_energy():
+    """energy_budget.png's series: with a closed balance (here a rock's kinetic energy and
+    released potential energy ending as structure kinetic, strain and damping), the stacked
+    parts equal the initial energy plus the energy supplied at every time."""
     from coupling.plots import budget_series
     e = {"t": [0.0, 1.0], "kinetic_rocks": [1.0, 0.0], "kinetic_structure": [0.0, 0.5],
          "strain": [0.0, 0.2], "gravity_potential": [0.0, -0.7], "dissipated": [0.0, 1.0],
