@@ -107,3 +107,20 @@ def test_restart_continues_the_brakes_and_the_pressure(tmp_path):
     for k in ("plastic_work:brake_front", "plastic_work:brake_back", "strain:net"):
         assert np.allclose(e1[k], e0[k], rtol=1e-9, atol=0), k
     assert np.allclose(e1["external_work"], e0["external_work"], rtol=1e-9, atol=0)
+
+
+def test_dead_pressure_and_line_load_from_a_scene_are_the_resultant_loads():
+    """[[pressure]] (dead, along a fixed direction and along the oriented normal) and
+    [[line_load]] become nodal loads whose sums are pressure x area and force x length."""
+    s = _build({"truss": [{"group": "line_u1", "A": 1e-4, "E": 1e11}],
+                "pressure": [{"group": "net", "pressure": 100.0, "direction": [0.0, 0.0, 2.0]},
+                             {"group": "net", "pressure": 50.0, "towards": [0.0, -1.0, 0.0]}],
+                "line_load": [{"group": "line_u1", "force": [0.0, -10.0, 0.0]}]})
+    s.finalize()
+    total = s.f_load.reshape(-1, 3).sum(axis=0)
+    # the default rectangle: 2 m x 2 m in the xz plane (axis_u = x, axis_v = z)
+    area = 4.0
+    n = np.array([0.0, -1.0, 0.0])                  # the normal oriented towards -y
+    expected = np.array([0.0, 0.0, 100.0 * area]) + 50.0 * area * n + np.array([0.0, -10.0 * 2.0, 0.0])
+    assert np.allclose(total, expected, rtol=1e-12, atol=1e-9)
+    s.destroy()

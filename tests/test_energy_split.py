@@ -1,5 +1,4 @@
 """Energy by component in energy.csv: the parts sum to the totals; rope friction = capstan work."""
-import math
 import os
 
 import numpy as np
