@@ -159,10 +159,10 @@ class Brake(Truss):
 
     def get_state(self):
         """{plastic_strain, hardening_variable, back_force (n,) in input element order,
-        plastic_work (rank's share, a 0-d array)} (collective)."""
+        plastic_work (the total, a 0-d array)} (collective)."""
+        work = self.dissipated()                         # collective: every rank calls it
         return {"plastic_strain": self._gather(self._ep), "hardening_variable": self._gather(self._alpha),
-                "back_force": self._gather(self._back),
-                "plastic_work": np.asarray(self.dissipated() if self.state.comm.rank == 0 else 0.0)}
+                "back_force": self._gather(self._back), "plastic_work": np.asarray(work)}
 
     def set_state(self, state):
         if not state:

@@ -124,3 +124,31 @@ def test_dead_pressure_and_line_load_from_a_scene_are_the_resultant_loads():
     expected = np.array([0.0, 0.0, 100.0 * area]) + 50.0 * area * n + np.array([0.0, -10.0 * 2.0, 0.0])
     assert np.allclose(total, expected, rtol=1e-12, atol=1e-9)
     s.destroy()
+
+
+@pytest.mark.skipif(__import__("shutil").which("mpirun") is None, reason="mpirun not installed")
+def test_demo_two_ranks_equal_one_rank(tmp_path):
+    """Brakes (element state, plastic work) and the follower pressure (its work) on 2 ranks:
+    the same energy.csv (to its 10 digits) and peak brake forces (1e-10) as on one."""
+    import json
+    import subprocess
+    import sys
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
+               OMPI_MCA_rmaps_base_oversubscribe="1")
+    res, en = {}, {}
+    for n in (1, 2):
+        out = tmp_path / f"r{n}"
+        cmd = ["mpirun", "-n", str(n), sys.executable, "-m", "coupling.cli", "run", DEMO, "--out", str(out),
+               "--set", "time.end=0.1", "--set", "output.plots=false"]
+        r = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=600, cwd=ROOT)
+        assert r.returncode == 0, r.stdout + r.stderr
+        res[n] = json.load(open(out / "summary.json"))
+        en[n] = read_csv(str(out / "energy.csv"))
+    assert res[2]["ranks"] == 2
+    assert en[1]["plastic_work:brake_front"][-1] > 0
+    for k in en[1]:
+        if k != "balance_error":
+            a, b = np.array(en[1][k]), np.array(en[2][k])
+            assert np.abs(a - b).max() <= 1e-9 * max(np.abs(a).max(), 1e-30), k
+    for k, v in res[1]["peak_forces"].items():
+        assert res[2]["peak_forces"][k] == pytest.approx(v, rel=1e-10)
