@@ -171,6 +171,8 @@ def test_capstan_rope_friction_equals_analytic_work():
     W = (r - 1.0) * T2 * slipped
     e = s.energies()
     assert slipped == pytest.approx(rise, rel=2e-3)       # minus the rope's stretch change
-    assert e["dissipated_by"]["rope"] == pytest.approx(W, rel=2e-3)     # measured 1.7e-4
-    assert e["dissipated_by"]["rope"] == cab.dissipated()
+    # the friction work up to the last return mapping (the state of the slip measured here)
+    assert cab.dissipated() == pytest.approx(W, rel=2e-3)     # measured 1.7e-4
+    # energies() reports t_n, the last step's start: without that step's friction work
+    assert e["dissipated_by"]["rope"] == cab.dissipated_at_step_start()
     s.destroy()
