@@ -252,7 +252,7 @@ TABLES = {
         "top_anchor_offset": Key("float", 4.0, "m", "top-rope roller and anchors beyond the outer posts (assumed)", Range(0, 1e3, lo_open=True)),
         "roller": Key("bool", True, "-", "a deflection roller on the first side of the top rope (paper Fig. 3A)"),
         "slope_mesh_size": Key("float", 3.0, "m", "triangle size of the rigid slope wall (the estimated node count is refused above 10^6 before meshing)", Range(1e-2, 1e4)),
-        "elements_per_member": Key("int", 1, "-", "truss elements per post and per retention and lateral rope (more spread the mass along the member and resolve its axial waves; a post's interior nodes have no bending stiffness: a post of several elements in compression folds at them, as T092's do with 2; see docs/outputs.md)", Range(1, 100)),
+        "rope_elements": Key("int", 1, "-", "truss elements per retention and lateral rope (they spread the rope's mass along it, resolve its axial waves and let it sag between its ends; posts keep one element: a chain of truss elements has no bending stiffness, so a post of several folds in compression; see docs/outputs.md)", Range(1, 100))
     },
     "mesh": {
         "generator": Key("str", "rectangle", "-", "\"rectangle\" (structured flat net), \"barrier\" (the attenuator of [barrier], meshed by gmsh) or \"file\" (gmsh .msh with physical groups)",

@@ -5,10 +5,11 @@ the slope (the rock's travel direction), x along the barrier. The slope toe is a
 z = 0; the near-vertical face recedes with height: z_face(y) = -y / tan(slope_angle).
 
 Parts (physical groups; nodes are shared where parts meet):
-- "posts": n posts (`elements_per_member` truss elements each, default one: the interior
-  nodes of a chain of pinned truss elements have no bending stiffness, so a post of several
+- "posts": n posts (`post_elements` truss elements each, default one: the interior nodes
+  of a chain of pinned truss elements have no bending stiffness, so a post of several
   elements is a mechanism for loads across it and buckles in compression; more elements
-  spread its mass along it and resolve its axial waves), feet on the face at height `post_foot_height`, leaning out of the face by
+  spread its mass along it and resolve its axial waves, for studies that hold the posts
+  across; scenes cannot ask for it), feet on the face at height `post_foot_height`, leaning out of the face by
   `post_inclination_deg` from vertical; "post_feet", "post_heads" are point groups.
 - "net": the membrane, a vertical rectangle hung from the post heads, spanning from the first to
   the last post, `net_hanging_length` down; one structured panel per post bay, so the post
@@ -17,7 +18,7 @@ Parts (physical groups; nodes are shared where parts meet):
   net's top edge -> last post head -> anchor. Its interior nodes are the net's top-edge nodes.
 - "retention_ropes": two per post head, up the slope to anchors on the face (2 n ropes; the
   paper has six for three posts); "lateral_ropes": from the outer post heads sideways to
-  anchors on the face (two). `elements_per_member` elements each (no-compression trusses: a
+  anchors on the face (two). `rope_elements` elements each (no-compression trusses: a
   rope of several elements sags under its weight between its ends).
 - "anchors": all fixed points (rope anchors and the roller).
 - "slope": the face as a coarse rigid triangle wall for the DEM.
@@ -49,7 +50,8 @@ class BarrierGeometry:
     top_anchor_offset: float = 4.0      # [m] top-rope roller/anchors beyond the outer posts (x)
     roller: bool = True                 # deflection roller on the first side (paper Fig. 3A)
     slope_mesh_size: float = 3.0        # [m] triangle size of the rigid slope wall
-    elements_per_member: int = 1        # [-] truss elements per post, retention and lateral rope
+    rope_elements: int = 1              # [-] truss elements per retention and lateral rope
+    post_elements: int = 1              # [-] truss elements per post (a mechanism if > 1, see above)
 
     def check(self):
         """ValueError naming the parameter for geometry that cannot make a barrier."""
@@ -57,8 +59,9 @@ class BarrierGeometry:
             if not cond:
                 raise ValueError(f"barrier geometry: {msg}")
         need(isinstance(self.n_posts, int) and self.n_posts >= 2, f"n_posts = {self.n_posts} must be an integer >= 2")
-        need(isinstance(self.elements_per_member, int) and self.elements_per_member >= 1,
-             f"elements_per_member = {self.elements_per_member} must be an integer >= 1")
+        for k in ("rope_elements", "post_elements"):
+            need(isinstance(getattr(self, k), int) and getattr(self, k) >= 1,
+                 f"{k} = {getattr(self, k)} must be an integer >= 1")
         for k in ("post_spacing", "post_height", "post_foot_height", "slope_height", "mesh_size",
                   "retention_spread", "lateral_offset", "top_anchor_offset", "slope_mesh_size"):
             need(getattr(self, k) > 0, f"{k} = {getattr(self, k)} must be > 0")
@@ -106,8 +109,9 @@ class BarrierGeometry:
 
     def to_dict(self):
         d = asdict(self)
-        if d["elements_per_member"] == 1:
-            del d["elements_per_member"]      # the default: the mesh cache keys stay as they were
+        for k in ("rope_elements", "post_elements"):
+            if d[k] == 1:
+                del d[k]                     # the default: the mesh cache keys stay as they were
         return d
 
 
@@ -183,8 +187,10 @@ def build_barrier(geom, path):
             mesh.setTransfiniteCurve(l, ny + 1)
         for s in panels:
             mesh.setTransfiniteSurface(s, "Alternate")
-        for l in posts + retention + lateral:
-            mesh.setTransfiniteCurve(l, geom.elements_per_member + 1)
+        for l in posts:
+            mesh.setTransfiniteCurve(l, geom.post_elements + 1)
+        for l in retention + lateral:
+            mesh.setTransfiniteCurve(l, geom.rope_elements + 1)
         for l in [r for r in rope if r not in top_lines]:
             mesh.setTransfiniteCurve(l, 2)          # one element per top-rope piece off the net
         add = gmsh.model.addPhysicalGroup

@@ -1,4 +1,5 @@
-"""[barrier].elements_per_member: a post of n truss elements carries the same static axial
+"""Barrier members of several truss elements (BarrierGeometry.post_elements, rope_elements;
+scenes reach rope_elements only): a post of n truss elements carries the same static axial
 force as one element, and its first axial eigenfrequency is the lumped-mass chain's,
 converging to the continuous bar's pi c / (2 L) as n grows."""
 import math
@@ -18,7 +19,7 @@ def meshes(tmp_path_factory):
     d = tmp_path_factory.mktemp("barrier")
     out = {}
     for n in (1, 2, 4, 8):
-        g = BarrierGeometry(mesh_size=3.0, elements_per_member=n)
+        g = BarrierGeometry(mesh_size=3.0, post_elements=n, rope_elements=n)
         out[n] = (g, read_msh(build_barrier(g, str(d / f"b{n}.msh"))))
     return out
 
