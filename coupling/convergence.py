@@ -256,8 +256,9 @@ def _study(path, params, levels, out, sets, comm, log):
                                                                                  "wall_time_s": s["wall_time_s"]}}
     if rank0:
         os.makedirs(out, exist_ok=True)
-        with open(os.path.join(out, "convergence.csv"), "w", newline="") as f:
-            w = csv.writer(f)
+        from .atomic_files import atomic_write
+        with atomic_write(os.path.join(out, "convergence.csv"), "w") as f:
+            w = csv.writer(f, lineterminator="\n")
             w.writerow(["param", "level", "h", "wall_time_s", "steps"] + [f"err_{n}" for n in QUANTITIES])
             for r in rows:
                 w.writerow([v if isinstance(v, str) else f"{v:.10g}" for v in r])
@@ -303,5 +304,7 @@ def plot(results, path):
         else:
             ax.text(0.5, 0.5, "not in this scene", ha="center", va="center", transform=ax.transAxes)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
+    from .atomic_files import atomic_write
+    with atomic_write(path, "wb") as f:
+        fig.savefig(f, format="png", dpi=110)
     plt.close(fig)

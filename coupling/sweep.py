@@ -170,8 +170,9 @@ def _write_table(path, rows):
     cols = []
     for r in rows:
         cols += [k for k in r if k not in cols]
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=cols)
+    from .atomic_files import atomic_write
+    with atomic_write(path, "w") as f:
+        w = csv.DictWriter(f, fieldnames=cols, lineterminator="\n")
         w.writeheader()
         w.writerows(rows)
 
