@@ -3,7 +3,10 @@ over the final name.
 
 Contract of `atomic_write(path)`:
 - the final name holds either its previous content or the complete new file, never a part
-  (os.replace is atomic on one file system; the data are fsync'ed before the rename);
+  (os.replace is atomic on one file system), whatever happens to the writing process;
+  `sync=True` also fsyncs the data before the rename, so that a machine crash or power cut
+  cannot leave an empty file under the final name either (the checkpoint, which a restart
+  trusts; each fsync costs milliseconds, too much for frequent files such as rock frames);
 - a symbolic link planted at the final name is replaced, not followed (rename replaces the
   link itself); the temporary file is created with O_EXCL | O_NOFOLLOW, so it cannot be a
   link either;
@@ -69,8 +72,9 @@ def _remove(path):
 
 
 @contextlib.contextmanager
-def atomic_write(path, mode="wb"):
-    """`with atomic_write(p) as f: f.write(...)`; mode "wb" or "w" (text, LF, UTF-8)."""
+def atomic_write(path, mode="wb", sync=False):
+    """`with atomic_write(p) as f: f.write(...)`; mode "wb" or "w" (text, LF, UTF-8); sync:
+    fsync before the rename (module docstring)."""
     if mode not in ("wb", "w"):
         raise ValueError(f"atomic_write: mode {mode!r} (use 'wb' or 'w')")
     path = os.fspath(path)
@@ -82,7 +86,8 @@ def atomic_write(path, mode="wb"):
                   os.fdopen(fd, "w", encoding="utf-8", newline="\n")) as f:
                 yield f
                 f.flush()
-                os.fsync(f.fileno())
+                if sync:
+                    os.fsync(f.fileno())
             os.replace(tmp, path)
         except BaseException:
             _remove(tmp)

@@ -255,7 +255,7 @@ def _decode(v, arrays, path):
 def _write(path, header, arrays):
     arrays = dict(arrays)
     arrays["header"] = np.frombuffer(json.dumps(header, allow_nan=True).encode("utf-8"), np.uint8)
-    with atomic_write(path, "wb") as f:
+    with atomic_write(path, "wb", sync=True) as f:
         np.savez(f, **arrays)
 
 

@@ -35,11 +35,11 @@ PAD = 9                     # samples of odd extension at each end (3 x filter o
 def design(cfc, dt):
     """(b, a) of one pass of the CFC filter for sample period dt [s]; ValueError if the
     design corner is not below the Nyquist frequency."""
-    from scipy.signal import butter
     fd = DESIGN_FACTOR * cfc
     if not fd < 0.5 / dt:
         raise ValueError(f"CFC {cfc:g} needs a design corner of {fd:.4g} Hz, at or above the Nyquist "
                          f"frequency {0.5 / dt:.4g} Hz of the {dt:.4g} s sampling")
+    from scipy.signal import butter         # imported only where the filter applies (~0.5 s)
     return butter(2, fd, btype="low", fs=1.0 / dt)
 
 
