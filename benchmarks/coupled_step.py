@@ -91,10 +91,11 @@ def main():
     out = dict(big)
     if not a.no_small:
         small = measure(10, False, a.steps, a.repeats)
-        say(f"sphere on {small['triangles']} triangles (reference-code scale, 66 ms/step there): "
-            f"coupled step {small['coupled_step_ms']:.4f} ms -> {66.0 / small['coupled_step_ms']:.0f}x faster")
+        # a speed ratio against another code needs both run side by side on the same case and
+        # machine (docs/performance.md); this prints this code's figure only
+        say(f"sphere on {small['triangles']} triangles (reference-code scale): "
+            f"coupled step {small['coupled_step_ms']:.4f} ms")
         out.update({f"small_{k}": v for k, v in small.items() if k in ("triangles", "coupled_step_ms")})
-        out["speedup_vs_reference_small"] = round(66.0 / small["coupled_step_ms"], 1)
     out["machine"] = machine()
     out["ranks"] = comm.size
     say(json.dumps(out))
