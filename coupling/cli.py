@@ -81,6 +81,8 @@ def cmd_check(args):
             return 0
         for k, v in d["limits"].items():
             print(f"  stable step {k:<30s} {_fmt(v)} s")
+        ratio = f" (dt / dt_net = {d['dt_over_net']:.3g}, dt_net {_fmt(d['dt_net'])} s)" if d["dt_over_net"] else ""
+        print(f"  binding limit: {d['binding_limit']}{ratio}")
         if d.get("dem_dt_recommended"):
             print(f"  DEM recommended step (contact accuracy)   {_fmt(d['dem_dt_recommended'])} s, "
                   f"{d['subcycles']} DEM sub-step(s) per step")

@@ -178,6 +178,7 @@ class Simulation:
         self.dt = dt
         self.stable_dt = stable
         self.limits = limits
+        self._name_binding_limit(binding)
         sub = sc["coupling"]["subcycles"]
         if self.dem is None:
             self.subcycles = 0
@@ -196,6 +197,21 @@ class Simulation:
         if strong:
             from .strong_coupling import StrongCoupling
             self.strong = StrongCoupling(self, sc["coupling"]["max_iterations"], sc["coupling"]["tolerance"])
+
+    def _name_binding_limit(self, binding):
+        """binding_limit: the named limit that sets the stable step (the aggregate "structure"
+        is reported by its component); dt_net: the net's own stable step (the smallest
+        membrane component's) [s]; dt_over_net: dt / dt_net (None without a membrane)."""
+        named = {k: v for k, v in binding.items() if k != "structure"}
+        self.binding_limit = min(named, key=named.get) if named else "DEM contact step"
+        mem = [self.limits[f"structure:{c.name}"] for c in (self.structure.components if self.structure else [])
+               if getattr(c, "cell_name", None) == "triangle" and f"structure:{c.name}" in self.limits]
+        self.dt_net = min(mem) if mem else None
+        self.dt_over_net = self.dt / self.dt_net if self.dt_net else None
+
+    def time_step_report(self):
+        """{binding_limit, dt_net, dt_over_net} for describe() and summary.json."""
+        return {"binding_limit": self.binding_limit, "dt_net": self.dt_net, "dt_over_net": self.dt_over_net}
 
     # -- report -----------------------------------------------------------------------
     def describe(self):
@@ -224,6 +240,7 @@ class Simulation:
             d["subcycles"] = self.subcycles
         d["stable_dt"] = self.stable_dt if math.isfinite(self.stable_dt) else None
         d["limits"] = self.limits
+        d.update(self.time_step_report())
         d["dt"] = self.dt
         d["steps"] = self.n_steps
         return d
@@ -564,6 +581,7 @@ class Simulation:
                    "checkpoint": os.path.join(ck_dir, ckpt.FILE) if ck_dir else None,
                    "coupling": self.strong.summary() if self.strong is not None else {"scheme": "weak"}}
         summary["setup_s"] = setup_s
+        summary.update(self.time_step_report())
         if dem is not None:
             for i, (_, _, name) in enumerate(dem.rocks):
                 summary["final_positions"][name] = dem.pos[i].tolist()
