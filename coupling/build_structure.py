@@ -316,33 +316,32 @@ def cable_options(c):
     return out
 
 
+def _loaded_cells(scene, groups, entry, where, cell_name, section):
+    """The cells of a load's group, which must lie on the nodes of the scene's [[section]]
+    components (a pressure loads membranes, a line load trusses)."""
+    cells = group_cells(scene, groups, entry["group"], cell_name, where + ".group")
+    used = set()
+    for c in scene[section]:
+        used.update(np.unique(groups[c["group"]][1]).tolist() if c["group"] in groups else [])
+    if not set(np.unique(cells).tolist()) <= used:
+        raise SceneError(f"{scene['_file']}: {where}.group: {entry['group']!r} has nodes outside every "
+                         f"[[{section}]]")
+    return cells
+
+
 def add_surface_loads(scene, groups, s):
     """[[pressure]] (dead: constant nodal loads; follower: a FollowerPressure component) and
     [[line_load]] (dead nodal loads) on the structure being built."""
     from structure_fenicsx.pressure import FollowerPressure, dead_pressure_forces
     from structure_fenicsx.truss import line_load_forces
-    fname = scene["_file"]
     X = s.state.X
-    mem_nodes = set()
-    for m in scene["membrane"]:
-        mem_nodes.update(np.unique(groups[m["group"]][1]).tolist() if m["group"] in groups else [])
     for i, p in enumerate(scene["pressure"]):
-        where = f"[[pressure]] {i}"
-        cells = group_cells(scene, groups, p["group"], "triangle", where + ".group")
-        if not set(np.unique(cells).tolist()) <= mem_nodes:
-            raise SceneError(f"{fname}: {where}.group: {p['group']!r} has nodes outside every [[membrane]] "
-                             "(a pressure loads a membrane's triangles)")
+        cells = _loaded_cells(scene, groups, p, f"[[pressure]] {i}", "triangle", "membrane")
         if p["follower"]:
             s.add(FollowerPressure(cells, p["pressure"], towards=p["towards"], name=f"pressure{i}"))
         else:
             f = dead_pressure_forces(X[cells], p["pressure"], direction=p["direction"], towards=p["towards"])
             s.add_point_load(cells.ravel(), f.reshape(-1, 3))
-    truss_nodes = set()
-    for t in scene["truss"]:
-        truss_nodes.update(np.unique(groups[t["group"]][1]).tolist() if t["group"] in groups else [])
     for i, q in enumerate(scene["line_load"]):
-        where = f"[[line_load]] {i}"
-        cells = group_cells(scene, groups, q["group"], "line", where + ".group")
-        if not set(np.unique(cells).tolist()) <= truss_nodes:
-            raise SceneError(f"{fname}: {where}.group: {q['group']!r} has nodes outside every [[truss]]")
+        cells = _loaded_cells(scene, groups, q, f"[[line_load]] {i}", "line", "truss")
         s.add_point_load(cells.ravel(), line_load_forces(X[cells], q["force"]).reshape(-1, 3))
