@@ -16,6 +16,8 @@ The DEM step itself is untouched: the observer wraps the DemSystem instance's `s
 up the impulses after each step, only when the option is on. The strong coupling scheme
 repeats DEM steps within a structure step, so it is refused there.
 """
+import os
+
 import numpy as np
 
 from .output_observer import OutputObserver, csv_mark, csv_table
@@ -32,7 +34,6 @@ class ContactsOutput(OutputObserver):
         return sim.dem is not None and sim.scene["output"]["contacts"]
 
     def open(self, out, sim, saved=None):
-        import os
         super().open(out, sim, saved)
         if sim.strong is not None:
             raise SceneError(f"{sim.scene['_file']}: [output].contacts: not available with coupling.scheme = \"strong\"")

@@ -8,6 +8,7 @@ rope_forces.png largest axial force per rope/post/cable component
 energy.png      energy terms and the balance error
 energy_budget.png  where the energy went, stacked: kinetic, strain by component, dissipation
                 by mechanism, against the energy supplied (energy_budget)
+reactions.png   support group and anchor reactions, raw and filtered (plot_reactions)
 Each PNG is written atomically (coupling.atomic_files).
 """
 import os
@@ -91,6 +92,7 @@ def make_plots(out, gravity=(0.0, -9.81, 0.0), ground_y=None):
             ax.set_xlabel("t [s]"); ax.set_ylabel("energy [J]"); ax.grid(True); ax.legend(fontsize=7)
             _save(fig, out, "energy.png"); plt.close(fig); made.append("energy.png")
     made += energy_budget(out)
+    made += plot_reactions(out)
     return made
 
 

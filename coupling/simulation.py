@@ -284,15 +284,13 @@ class Simulation:
         """The values of `energy_part_names` at this output row [J]."""
         strain, diss = self._part_components()
         vals = [e_struct["strain_by"][c.name] for c in strain] if e_struct else []
-        nan = float("nan")
         if self.dem is not None:
             vals.append(dem_energy["elastic"] if dem_energy else 0.0)
         if self.structure is not None:
             vals.append(e_struct["dissipated_by"]["damping"])
             vals += [e_struct["dissipated_by"][c.name] for c in diss]
         if self.dem is not None:
-            vals += [dem_energy.get("dissipated_normal", nan), dem_energy.get("dissipated_friction", nan)] \
-                if dem_energy else [0.0, 0.0]
+            vals += [dem_energy["dissipated_normal"], dem_energy["dissipated_friction"]] if dem_energy else [0.0, 0.0]
         return vals
 
     # -- dead load ----------------------------------------------------------------------
@@ -593,8 +591,6 @@ class Simulation:
         if sc["output"]["plots"] and self.rank == 0:
             from .plots import make_plots
             make_plots(self.out, sc["gravity"]["vector"])
-            from .plots import plot_reactions
-            plot_reactions(self.out)
         if stop is not None:
             raise RunStopped(stop)
         return summary

@@ -21,8 +21,7 @@ def node_reactions(structure):
     """(node ids, (n, 3) reactions [N]) at the nodes with a held dof: f_int - loads on held
     dofs (the force the structure puts on its supports; serial)."""
     s, st = structure, structure.state
-    s.internal_force()
-    r = np.where(s.free, 0.0, st.f_int - s.f_grav - s.f_load - st.f_ext).reshape(-1, 3)
+    r = s.nodal_reactions()
     held = np.nonzero((~s.free).reshape(-1, 3).any(axis=1))[0]
     used = np.zeros(st.N, bool)
     for c in s.components:

@@ -342,9 +342,7 @@ class Structure:
         dissipated_by = {"damping": self.dissipated - self._dissip_tail}
         dissipated_by.update((c.name, getattr(c, "dissipated_at_step_start", c.dissipated)())
                              for c in self.components if hasattr(c, "dissipated"))
-        dissip = self.dissipated - self._dissip_tail + sum(
-            getattr(c, "dissipated_at_step_start", c.dissipated)()
-            for c in self.components if hasattr(c, "dissipated"))
+        dissip = dissipated_by["damping"] + sum(v for k, v in dissipated_by.items() if k != "damping")
         work = self.external_work - self._work_tail[0]
         follower = [c.load_work() for c in self.components if hasattr(c, "load_work")]
         if follower:       # loads assembled each step (follower pressure): their work
@@ -360,13 +358,18 @@ class Structure:
         st = self.state
         return 0.5 * st.sum(float(np.dot(st.m * st.v, st.v)))
 
+    def nodal_reactions(self, recompute=True):
+        """(owned nodes, 3) support reactions [N]: f_int - f_grav - f_load - f_ext on the held
+        dofs (the force the supports exert ON the structure), 0 on free ones. recompute:
+        assemble f_int at the current displacement (collective); False: the last step's f_int."""
+        st = self.state
+        if recompute:
+            self.internal_force()
+        return np.where(self.free, 0.0, st.f_int - self.f_grav - self.f_load - st.f_ext).reshape(-1, 3)
+
     def reactions(self):
         """Total support reaction force [N] (3,) at the current displacement (collective)."""
-        st = self.state
-        self.internal_force()
-        r = (st.f_int - self.f_grav - self.f_load - st.f_ext)
-        r = np.where(self.free, 0.0, r).reshape(-1, 3).sum(axis=0)
-        return self.comm.allreduce(r, op=MPI.SUM)
+        return self.comm.allreduce(self.nodal_reactions().sum(axis=0), op=MPI.SUM)
 
     def group_reactions(self, groups, recompute=True):
         """Support reaction forces [N] per node set: (len(groups), 3), the same on every rank
@@ -380,9 +383,7 @@ class Structure:
         step, i.e. the reactions at that step's start t_n with the interface force of t_n
         (what a run's output row at t_n reports; no assembly, the state is left untouched)."""
         st = self.state
-        if recompute:
-            self.internal_force()
-        r = np.where(self.free, 0.0, st.f_int - self.f_grav - self.f_load - st.f_ext).reshape(-1, 3)
+        r = self.nodal_reactions(recompute)
         out = np.zeros((len(groups), 3))
         for k, (nodes, dofs) in enumerate(groups):
             own, loc = st.owned_mask(np.asarray(nodes, dtype=np.int64))
