@@ -331,14 +331,7 @@ class Simulation:
                 raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
                                  f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")
             s.reset_clock()
-            if self.out:
-                from .atomic_files import atomic_write
-                os.makedirs(self.out, exist_ok=True)
-                if self.rank == 0:
-                    with atomic_write(os.path.join(self.out, "deadload.npz")) as f:
-                        s.save_state(f)
-                else:
-                    s.save_state(None)
+            self.save_dead_load()
             R = s.reactions()
             # the supports balance the total applied load (weight + point loads, as vectors)
             load = s.comm.allreduce((s.f_grav + s.f_load + s.state.f_ext).reshape(-1, 3).sum(axis=0))
@@ -361,6 +354,19 @@ class Simulation:
             x, v = self.interface.pull()
             self.dem.set_triangle_nodes(x, v, self.net_set)
         return info
+
+    def save_dead_load(self):
+        """The structure's state as out/deadload.npz (written atomically by rank 0; collective;
+        nothing without an output folder)."""
+        if not self.out:
+            return
+        from .atomic_files import atomic_write
+        if self.rank == 0:
+            os.makedirs(self.out, exist_ok=True)
+            with atomic_write(os.path.join(self.out, "deadload.npz")) as f:
+                self.structure.save_state(f)
+        else:
+            self.structure.save_state(None)
 
     def _static_dead_load(self):
         """The dead load by the static solve (structure.dead_load = "static" or "auto"); None

@@ -9,7 +9,6 @@ Newton moved the relaxed state). The result is reported
 in summary.json's `dead_load` (method, iterations, residual, potential energy, wall time).
 See docs/static.md.
 """
-import os
 import time
 
 import numpy as np
@@ -51,6 +50,14 @@ def _cable_states(s):
     return {c.name: c.get_state() for c in s.components if hasattr(c, "cable")}
 
 
+def _restore(s, u0, cables0):
+    """Put the displacement and the cables' friction states back (a failed solve)."""
+    s.state.u[:] = u0
+    for c in s.components:
+        if c.name in cables0:
+            c.set_state(cables0[c.name])
+
+
 def static_dead_load(sim):
     """Run the static dead load on sim.structure; returns the info dict, or None when
     dead_load = "auto" falls back to relaxation."""
@@ -78,10 +85,7 @@ def static_dead_load(sim):
             why = (f"no equilibrium after {its} iterations (residual {res:.3g} N, load factor "
                    f"{extra['reached_load_factor']:.3g} reached)")
     if why is not None:
-        s.state.u[:] = u0
-        for c in s.components:
-            if c.name in cables0:
-                c.set_state(cables0[c.name])
+        _restore(s, u0, cables0)
         msg = f"static dead load failed: {why}"
         if mode == "static":
             raise RunStopped(msg + "; set structure.dead_load = \"relax\" or \"auto\"")
@@ -90,9 +94,7 @@ def static_dead_load(sim):
         sim._static_failure = msg
         return None
     s.reset_clock()
-    if sim.out:
-        os.makedirs(sim.out, exist_ok=True)
-        s.save_state(os.path.join(sim.out, "deadload.npz"))
+    sim.save_dead_load()
     R = s.reactions()
     weight = s.total_mass() * float(np.linalg.norm(s.gravity))
     info = {"method": "static", "static_iterations": its,
@@ -124,17 +126,13 @@ def polish(sim, info):
     finally:
         solver.destroy()
     if not ok:
-        s.state.u[:] = u0
-        for c in s.components:
-            if c.name in cables0:
-                c.set_state(cables0[c.name])
+        _restore(s, u0, cables0)
         info["static_failure"] = f"static polish failed after {its} iterations (residual {res:.3g} N); the relaxed state is kept"
         if sim.rank == 0:
             print("dead load: " + info["static_failure"])
         return info
     s.reset_clock()
-    if sim.out:
-        s.save_state(os.path.join(sim.out, "deadload.npz"))
+    sim.save_dead_load()
     shift = float(np.linalg.norm(s.displacement() - U0, axis=1).max())
     info.update(method="relax+static", static_iterations=its,
                 friction_iterations=extra["friction_iterations"], residual_N=res,
