@@ -56,12 +56,6 @@ RESTART_FREE = {("time", "end"), ("scene", "name"), ("scene", "description"), ("
 RESTART_FREE_TABLES = ("checks",)
 RESTART_FREE_DOC = ("time.end", "scene.name/description", "output.* other than output.interval", "checks.*")
 
-# Structure attributes a step changes (scalars); the per-node arrays are listed separately
-_S_SCALARS = ("_started", "time", "steps", "dissipated", "external_work", "interface_work",
-              "_dt_last", "_dissip_tail", "_dissip_inc")
-_S_ARRAYS_SMALL = ("_work_tail", "_work_inc")          # 2-vectors, the same on every rank
-_S_NODE = ("_v_prev_half", "_vn")                     # owned per-node arrays on Structure
-_ST_NODE = ("u", "v", "f_ext")                        # owned per-node arrays on NodalState
 _STRONG = ("_F", "_F_prev", "_omega", "steps", "total_iterations", "max_iterations_used",
            "max_residual", "not_converged", "dem_time")
 
@@ -76,59 +70,11 @@ def _plain(obj):
 
 
 def _structure_state(s):
-    comm = s.comm
-    d = {}
-    for k in _S_NODE:
-        d[k] = getattr(s, k)
-    for k in _ST_NODE:
-        d["state." + k] = getattr(s.state, k)
-    parts = comm.gather({k: np.array(v, copy=True) for k, v in d.items()}, root=0)
-    out = {"N": s.state.N}
-    if comm.rank == 0:
-        out["node"] = {k: np.concatenate([p[k] for p in parts]) for k in d}
-    out["scalars"] = {k: getattr(s, k) for k in _S_SCALARS if hasattr(s, k)}
-    out["small"] = {k: np.array(getattr(s, k)) for k in _S_ARRAYS_SMALL if hasattr(s, k)}
-    comps = {}
-    for c in s.components:
-        cs = {}
-        if hasattr(c, "get_state"):
-            cs["state"] = {k: (np.array(v) if isinstance(v, np.ndarray) else v) for k, v in c.get_state().items()}
-        if hasattr(c, "cable"):
-            cs["kernel"] = _plain(c.cable)
-        if cs:
-            comps[c.name] = cs
-    out["components"] = comps
-    return out
+    return s.state_dict()
 
 
 def _restore_structure(s, d):
-    st = s.state
-    if d["N"] != st.N:
-        raise ValueError(f"checkpoint has {d['N']} structure nodes, the scene has {st.N}")
-    lo, hi = st.node_range
-    for k, g in d["node"].items():
-        part = g[3 * lo:3 * hi]
-        if k.startswith("state."):
-            getattr(st, k[6:])[:] = part
-        else:
-            getattr(s, k)[:] = part
-    for k, v in d["scalars"].items():
-        setattr(s, k, v)
-    for k, v in d["small"].items():
-        setattr(s, k, np.array(v, copy=True))
-    for c in s.components:
-        cs = d["components"].get(c.name)
-        if not cs:
-            continue
-        if "state" in cs and hasattr(c, "set_state"):
-            c.set_state(cs["state"])
-        if "kernel" in cs and hasattr(c, "cable"):
-            for k, v in cs["kernel"].items():
-                cur = c.cable.__dict__.get(k)
-                if isinstance(cur, np.ndarray) and isinstance(v, np.ndarray) and cur.shape == v.shape:
-                    cur[...] = v                    # in place: other objects may reference it
-                else:
-                    setattr(c.cable, k, v.copy() if isinstance(v, np.ndarray) else v)
+    s.load_state_dict(d)
 
 
 class CheckpointError(ValueError):

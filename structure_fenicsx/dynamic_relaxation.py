@@ -104,7 +104,7 @@ class _StepGuard:
     def snapshot(self):
         s = self.s
         self.u = s.state.u.copy()
-        self.comp = [(c, c.get_state()) for c in s.components if hasattr(c, "get_state")]
+        self.comp = [(c, c.get_state()) for c in s.components]
 
     def unstable(self, dt):
         """rho of the current motion if it signals an unstable step, else None."""

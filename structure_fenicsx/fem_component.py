@@ -11,20 +11,24 @@ import numpy as np
 from dolfinx import fem
 
 from . import compat
+from .component import Component
 from .nodal_state import NodeScatter
 
 
-class FemComponent:
-    """Base class; subclasses set `cell_name`, `nodes_per_cell` and define the forms.
+class FemComponent(Component):
+    """Base class; subclasses set `cell_name`, `nodes_per_cell`, `count_unit` and define the forms.
 
     Subclass hooks: `_check(X_cells)` validates geometry/parameters (X_cells: (nc, k, 3) reference
     coordinates in input order), `_forms(u, v)` returns (force, energy, mass) UFL forms (and
     may set `_step_force_ufl`, a cheaper form of the same force for the time steps, with its
     run-constant fields in `_static_fields`), and `stable_dt()` returns the component's
-    stable step [s].
+    stable step [s]. The force form is also kept as `_force_ufl`: the static tangent is its
+    derivative (`tangent_form`). A FemComponent has a mesh (written to XDMF) and a tangent.
     """
     cell_name = None
     nodes_per_cell = None
+    count_unit = "cells"
+    has_mesh = True
 
     def __init__(self, cells, name):
         cells = np.asarray(cells)
@@ -42,6 +46,7 @@ class FemComponent:
         self.name = name
         self.cells = cells.astype(np.int64)
         self.state = None
+        self._tangent_form = None
 
     def node_ids(self):
         """Global ids of the nodes this component uses."""
@@ -122,6 +127,23 @@ class FemComponent:
         from .structure import gather_global_displacement
         U = gather_global_displacement(self.state)
         return self.X_cells + U[self.cells]
+
+    def count(self):
+        return len(self.cells)
+
+    # -- static solver ------------------------------------------------------------------------
+    def tangent_form(self):
+        """The compiled tangent form d(force)/du (compiled once, cached)."""
+        if self._tangent_form is None:
+            import ufl
+            du = ufl.TrialFunction(self.V)
+            self._tangent_form = fem.form(ufl.derivative(self._force_ufl, self.u, du))
+        return self._tangent_form
+
+    def tangent(self, state):
+        """K_c = d(force)/du on this mesh, mapped to global dofs (static_solver.UflTangent)."""
+        from .static_solver import UflTangent
+        return UflTangent(self, state)
 
     def destroy(self):
         for obj in (self._u_vec, self._b_vec):

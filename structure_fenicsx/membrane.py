@@ -129,6 +129,7 @@ class Membrane(FemComponent):
     """
     cell_name = "triangle"
     nodes_per_cell = 3
+    count_unit = "triangles"
 
     def __init__(self, cells, thickness, density, Ex=None, Ey=None, G=None, nu_xy=None, nu_yx=None,
                  poisson_convention=None, direction=(1.0, 0.0, 0.0), prestress=(0.0, 0.0, 0.0),

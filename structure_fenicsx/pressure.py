@@ -74,6 +74,7 @@ class FollowerPressure(FemComponent):
     towards: optional (3,) side vector for the normals (module doc)."""
     cell_name = "triangle"
     nodes_per_cell = 3
+    count_unit = "triangles"
     is_load = True
 
     def __init__(self, cells, pressure, towards=None, name="pressure"):

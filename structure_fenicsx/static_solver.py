@@ -12,8 +12,9 @@ same pattern every iteration). Held dofs: rows and columns replaced by the ident
 (MatZeroRowsColumns), with the residual row u_i - u_i,held. Linear solves: LU (MUMPS when
 PETSc has it, which also runs on several ranks).
 
-A component without a UFL force form (e.g. the sliding cable) has no tangent here: `solve`
-refuses it with a message naming the component (use `dynamic_relaxation.relax`).
+Every component gives its own tangent through `Component.tangent(state)` (the UFL components
+above, the sliding cable its dense path block); one that gives none (None) is refused by
+`solve` with a message naming it (use `dynamic_relaxation.relax`).
 
 Line search: "auto" (default) tries the L2 line search (measured 3x fewer iterations on a
 pinned prestressed net sagging under gravity: 9-13 against 35-42 with backtracking) and, if it
@@ -32,27 +33,12 @@ from petsc4py import PETSc
 from dolfinx import fem
 import dolfinx.fem.petsc  # noqa: F401  (assemble_matrix, create_matrix)
 
+from .component import Component
 from .dynamic_relaxation import residual_max
 
 
 class StaticSolveError(RuntimeError):
     """The static solve found no equilibrium (message says what was tried)."""
-
-
-def is_cable(component):
-    return hasattr(component, "cable") and hasattr(component, "path")
-
-
-def has_tangent(component):
-    return (hasattr(component, "_force_ufl") and hasattr(component, "V")) or is_cable(component)
-
-
-def tangent_form(component):
-    """The compiled tangent form dF/du of a UFL component (compiled once, cached)."""
-    if not hasattr(component, "_tangent_form"):
-        du = ufl.TrialFunction(component.V)
-        component._tangent_form = fem.form(ufl.derivative(component._force_ufl, component.u, du))
-    return component._tangent_form
 
 
 def _map_matrix(component, state):
@@ -73,12 +59,13 @@ def _map_matrix(component, state):
     return P
 
 
-class _UflTangent:
-    """K_c = d(force form)/du on the component's mesh, mapped to global dofs by P^T K_c P."""
+class UflTangent:
+    """K_c = d(force form)/du on a FemComponent's mesh, mapped to global dofs by P^T K_c P
+    (`FemComponent.tangent`)."""
 
     def __init__(self, component, state):
         self.c = component
-        self.form = tangent_form(component)
+        self.form = component.tangent_form()
         self.Kc = fem.petsc.create_matrix(self.form)
         self.P = _map_matrix(component, state)
         self.mat = None
@@ -115,21 +102,23 @@ class StaticSolver:
     def __init__(self, structure, linesearch="auto", options=None):
         if not structure.finalized:
             raise ValueError("static solve: call structure.finalize() first")
-        bad = [c.name for c in structure.components if not has_tangent(c)]
+        st = structure.state
+        self.tangents = []
+        bad = []
+        for c in structure.components:
+            t = c.tangent(st) if isinstance(c, Component) else None
+            if t is None:
+                bad.append(c.name)
+            else:
+                self.tangents.append(t)
         if bad:
+            for t in self.tangents:
+                t.destroy()
             raise NotImplementedError(f"static solve: component(s) {bad} provide no tangent; "
                                       "use dynamic_relaxation.relax for this structure")
         self.s = structure
-        st = structure.state
         self.comm = st.comm
         self.comps = list(structure.components)
-        self.tangents = []
-        for c in self.comps:
-            if is_cable(c):
-                from .sliding_cable_tangent import CableTangentMatrix
-                self.tangents.append(CableTangentMatrix(c, st))
-            else:
-                self.tangents.append(_UflTangent(c, st))
         self.J = None
         lo = st.node_range[0]
         self.fixed_rows = (3 * lo + np.nonzero(~structure.free)[0]).astype(PETSc.IntType)
@@ -358,18 +347,17 @@ class StaticSolver:
         return ok, its + its2, "regularised"
 
     def _friction_cables(self):
-        return [c for c in self.comps if is_cable(c) and c.cable.n_chains > 1]
+        """The components with static history variables (Component.static_history)."""
+        return [c for c in self.comps if c.static_history() is not None]
 
     def _get_L(self, cables):
-        return np.concatenate([c.cable.chain_unstretched_lengths for c in cables])
+        return np.concatenate([c.static_history()[0] for c in cables])
 
     def _set_L(self, cables, L):
         i = 0
         for c in cables:
-            n = c.cable.n_chains
-            state = c.cable.get_state()
-            state["Lc"] = L[i:i + n]
-            c.cable.set_state(state)
+            n = len(c.static_history()[0])
+            c.set_static_history(L[i:i + n])
             i += n
 
     def _return_map(self, cables):
@@ -392,7 +380,7 @@ class StaticSolver:
         methods.append(how)
         if not ok or not cables:
             return ok, its, 0, methods
-        Lscale = max(c.cable.L for c in cables)
+        Lscale = max(c.static_history()[1] for c in cables)
         L = self._get_L(cables)
         Gs, Fs = [], []
         for k in range(1, max_iterations + 1):

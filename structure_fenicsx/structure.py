@@ -16,6 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .central_difference import cd_update
+from .component import Component, check as check_component
 from .nodal_state import NodalState
 
 
@@ -37,8 +38,16 @@ class Structure:
     """Holds the nodal state, the components and the loads; `step(dt)` advances it.
 
     Build: `s = Structure(X)`, `s.add(component)`, `s.add_point_mass`, `s.fix`, `s.gravity = g`,
-    `s.damping = alpha`, `s.add_point_load`, then `s.finalize()` (collective).
+    `s.damping = alpha`, `s.add_point_load`, then `s.finalize()` (collective). A component is
+    a `component.Component` (its docstring is the contract).
     """
+    # what a step changes (the checkpoint's tree, `state_dict`): scalars, 2-vectors the same on
+    # every rank, owned per-node arrays on the Structure and on its NodalState
+    STATE_SCALARS = ("_started", "time", "steps", "dissipated", "external_work", "interface_work",
+                     "_dt_last", "_dissip_tail", "_dissip_inc")
+    STATE_SMALL = ("_work_tail", "_work_inc")
+    STATE_NODE = ("_v_prev_half", "_vn")
+    STATE_NODAL = ("u", "v", "f_ext")
 
     def __init__(self, X, comm=MPI.COMM_WORLD):
         self.state = NodalState(X, comm)
@@ -58,6 +67,11 @@ class Structure:
 
     # -- building -------------------------------------------------------------------------
     def add(self, component):
+        """Add a component (a `component.Component`); returns it."""
+        if not isinstance(component, Component):
+            from .cable_interface import adopt          # transitional (cable_interface doc)
+            component = adopt(component)
+        check_component(component)
         names = {c.name for c in self.components}
         if component.name in names:
             raise ValueError(f"two components are named {component.name!r}")
@@ -133,7 +147,7 @@ class Structure:
         self._red = np.zeros(7)        # per-step work sums and the largest node step
         self._red_mpi = np.zeros(6 + st.comm.size)
         self.max_node_step = np.inf    # largest node displacement of the last step [m]
-        self._after_step_hooks = [c.after_step for c in self.components if hasattr(c, "after_step")]
+        self._after_step_hooks = [c.after_step for c in self.components if c.has_after_step]
         self.finalized = True
 
     # -- time step ------------------------------------------------------------------------
@@ -226,8 +240,7 @@ class Structure:
         self._started = False
         self.dissipated = self.external_work = self.interface_work = 0.0
         for c in self.components:
-            if hasattr(c, "reset_dissipation"):
-                c.reset_dissipation()
+            c.reset_dissipation()
 
     def save_state(self, path):
         """Write the displacement and the components' internal states (cable friction) to an
@@ -236,9 +249,8 @@ class Structure:
         U = self.displacement()
         extra = {}
         for c in self.components:
-            if hasattr(c, "get_state"):
-                for k, v in c.get_state().items():
-                    extra[f"{c.name}::{k}"] = np.asarray(v)
+            for k, v in c.get_state().items():
+                extra[f"{c.name}::{k}"] = np.asarray(v)
         if self.comm.rank == 0:
             np.savez(path, u=U, **extra)
 
@@ -258,11 +270,60 @@ class Structure:
                 raise ValueError(f"{path}: state has {U.shape[0]} nodes, the structure has {self.state.N}")
             self.set_displacement(U)
             for c in self.components:
-                if hasattr(c, "set_state"):
-                    pre = f"{c.name}::"
-                    c.set_state({k[len(pre):]: d[k] for k in d.files if k.startswith(pre)})
+                pre = f"{c.name}::"
+                c.set_state({k[len(pre):]: d[k] for k in d.files if k.startswith(pre)})
         self.advances += 2             # not one step: views of the state (the interface) refresh
         self.reset_clock()
+
+    def state_dict(self):
+        """Everything a step changes, for a checkpoint taken between steps (collective):
+
+            {"N": nodes, "node": {name: (3 N,) array in global node order} (rank 0 only),
+             "scalars": {...}, "small": {...}, "components": {name: component.state_dict()}}
+
+        The per-node arrays (STATE_NODE on the Structure, "state." + STATE_NODAL on the nodal
+        state) are gathered to rank 0, so the state loads on any number of ranks; the scalars
+        and 2-vectors present (some exist only after a first step, or with damping) are the
+        same on every rank; components with no state are left out."""
+        comm = self.comm
+        d = {k: getattr(self, k) for k in self.STATE_NODE}
+        d.update(("state." + k, getattr(self.state, k)) for k in self.STATE_NODAL)
+        parts = comm.gather({k: np.array(v, copy=True) for k, v in d.items()}, root=0)
+        out = {"N": self.state.N}
+        if comm.rank == 0:
+            out["node"] = {k: np.concatenate([p[k] for p in parts]) for k in d}
+        own = self.__dict__
+        out["scalars"] = {k: own[k] for k in self.STATE_SCALARS if k in own}
+        out["small"] = {k: np.array(own[k]) for k in self.STATE_SMALL if k in own}
+        comps = {}
+        for c in self.components:
+            cs = c.state_dict()
+            if cs:
+                comps[c.name] = cs
+        out["components"] = comps
+        return out
+
+    def load_state_dict(self, d):
+        """Restore `state_dict`'s tree (given on every rank, "node" included): each rank takes
+        its owned nodes. A tree of another node count: ValueError."""
+        st = self.state
+        if d["N"] != st.N:
+            raise ValueError(f"checkpoint has {d['N']} structure nodes, the scene has {st.N}")
+        lo, hi = st.node_range
+        for k, g in d["node"].items():
+            part = g[3 * lo:3 * hi]
+            if k.startswith("state."):
+                getattr(st, k[6:])[:] = part
+            else:
+                getattr(self, k)[:] = part
+        for k, v in d["scalars"].items():
+            setattr(self, k, v)
+        for k, v in d["small"].items():
+            setattr(self, k, np.array(v, copy=True))
+        for c in self.components:
+            cs = d["components"].get(c.name)
+            if cs:
+                c.load_state_dict(cs)
 
     # == strong coupling: a step predicted without committing ==============================
     # `step(dt)` == `begin_step(dt)` + `finish_step(dt)` (bit for bit, tested). Between the two
@@ -333,18 +394,18 @@ class Structure:
         strain_by = {}
         for c in self.components:
             c.pull_displacement()
-            strain_by[c.name] = getattr(c, "strain_energy_at_step_start", c.strain_energy)()
+            strain_by[c.name] = c.strain_energy_at_step_start()
             strain += strain_by[c.name]
         st.u[:] = u_save
         grav = -st.sum(float(np.dot(self.f_grav, u_n)))
         # the parts of `dissipated`: mass-proportional damping, then per component (sliding
         # cable friction, brake plastic work)
         dissipated_by = {"damping": self.dissipated - self._dissip_tail}
-        dissipated_by.update((c.name, getattr(c, "dissipated_at_step_start", c.dissipated)())
-                             for c in self.components if hasattr(c, "dissipated"))
+        dissipated_by.update((c.name, c.dissipated_at_step_start())
+                             for c in self.components if c.dissipation_kind is not None)
         dissip = dissipated_by["damping"] + sum(v for k, v in dissipated_by.items() if k != "damping")
         work = self.external_work - self._work_tail[0]
-        follower = [c.load_work() for c in self.components if hasattr(c, "load_work")]
+        follower = [c.load_work() for c in self.components if c.is_load]
         if follower:       # loads assembled each step (follower pressure): their work
             work = work + sum(follower)
         iwork = self.interface_work - self._work_tail[1]

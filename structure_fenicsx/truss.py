@@ -61,6 +61,9 @@ class Truss(FemComponent):
     """
     cell_name = "interval"
     nodes_per_cell = 2
+    count_unit = "elements"
+    reports_axial_force = True
+    accepts_plastic_law = False         # Brake: an elastic-plastic law with its return mapping
 
     def __init__(self, cells, E=None, A=None, density=None, prestress=0.0, no_compression=False,
                  name="truss", law=None, law_params=None, unstretched_length=None, initial_strain=0.0):
@@ -89,7 +92,7 @@ class Truss(FemComponent):
         if not np.isfinite(prestress):
             raise ValueError(f"{name}: prestress must be finite")
         self.law = material_laws.get(law, "truss")
-        if self.law.plastic and not getattr(self, "accepts_plastic_law", False):
+        if self.law.plastic and not self.accepts_plastic_law:
             raise ValueError(f"{name}: truss law {self.law.name!r} is elastic-plastic: build it as "
                              "structure_fenicsx.brake.Brake")
         self.law_params = self.law.resolve(law_params)
@@ -213,6 +216,10 @@ class Truss(FemComponent):
         else:
             S = self._stress_per_cell()
         return S * self.A * l / self.L_rest
+
+    def max_axial_force(self):
+        """The largest axial force [N] (the forces.csv column; collective)."""
+        return float(np.max(self.axial_force()))
 
     def _stress_per_cell(self):
         """2nd PK stress [Pa] of every element from the UFL law (input order, all ranks)."""
