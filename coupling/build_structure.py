@@ -198,9 +198,9 @@ def finalize_error(scene, message):
 def build_structure(scene, X, groups, comm, allow_code=False):
     """Structure with every declared component, support, mass and load (not finalized);
     allow_code: see membrane_law."""
-    from structure_fenicsx.membrane import Membrane
+    from structure_fenicsx.component import kind
     from structure_fenicsx.structure import Structure
-    from structure_fenicsx.truss import Truss
+    Membrane = kind("membrane")
 
     fname = scene["_file"]
     N = len(X)
@@ -226,7 +226,7 @@ def build_structure(scene, X, groups, comm, allow_code=False):
                       no_compression=t["no_compression"], name=t["name"], **law, **truss_rest(t)))
         for i, c in enumerate(scene["sliding_cable"]):
             where = f"[[sliding_cable]] {i}"
-            from structure_fenicsx.sliding_cable import SlidingCableComponent
+            SlidingCableComponent = kind("sliding_cable")
             path = cable_path(scene, groups, N, c, f"[[sliding_cable]] {i}")
             used[path] = True
             s.add(SlidingCableComponent(path, E=c["E"], A=c["A"], density=c["density"], prestress=c["prestress"],
@@ -278,21 +278,17 @@ def truss_law(scene, t, where):
     """(component class, keyword arguments) of a [[truss]] entry's law: the linear bar from E,
     a registered truss law with law_params, or the elastic-plastic brake (Brake)."""
     from structure_fenicsx import material_laws
+    from structure_fenicsx.component import kind
     fname = scene["_file"]
     if t["law"] == "linear" and t["law_params"] is None:
-        from structure_fenicsx.truss import Truss
-        return Truss, {"E": t["E"]}
+        return kind("truss"), {"E": t["E"]}
     if "E" in t["_given"]:
         raise SceneError(f"{fname}: {where}.E: give the law's parameters in law_params when law = {t['law']!r}")
     if t["law"] not in material_laws.names("truss"):
         raise SceneError(f"{fname}: {where}.law: unknown truss law {t['law']!r} "
                          f"(known: {', '.join(material_laws.names('truss'))})")
     law = {"law": t["law"], "law_params": dict(t["law_params"] or {})}
-    if material_laws.get(t["law"], "truss").plastic:
-        from structure_fenicsx.brake import Brake
-        return Brake, law
-    from structure_fenicsx.truss import Truss
-    return Truss, law
+    return kind("brake" if material_laws.get(t["law"], "truss").plastic else "truss"), law
 
 
 def truss_rest(t):
@@ -332,13 +328,14 @@ def _loaded_cells(scene, groups, entry, where, cell_name, section):
 def add_surface_loads(scene, groups, s):
     """[[pressure]] (dead: constant nodal loads; follower: a FollowerPressure component) and
     [[line_load]] (dead nodal loads) on the structure being built."""
-    from structure_fenicsx.pressure import FollowerPressure, dead_pressure_forces
+    from structure_fenicsx.component import kind
+    from structure_fenicsx.pressure import dead_pressure_forces
     from structure_fenicsx.truss import line_load_forces
     X = s.state.X
     for i, p in enumerate(scene["pressure"]):
         cells = _loaded_cells(scene, groups, p, f"[[pressure]] {i}", "triangle", "membrane")
         if p["follower"]:
-            s.add(FollowerPressure(cells, p["pressure"], towards=p["towards"], name=f"pressure{i}"))
+            s.add(kind("follower_pressure")(cells, p["pressure"], towards=p["towards"], name=f"pressure{i}"))
         else:
             f = dead_pressure_forces(X[cells], p["pressure"], direction=p["direction"], towards=p["towards"])
             s.add_point_load(cells.ravel(), f.reshape(-1, 3))
