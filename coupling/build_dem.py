@@ -10,7 +10,7 @@ from .scene import SceneError, resolve_path
 
 
 def contact_material(scene, entry, name):
-    from dem.hertz_mindlin import ContactMaterial
+    from dem.contact_material import ContactMaterial
     d = scene["dem"]
     pick = {k: (entry.get(k) if entry.get(k) is not None else d[k]) for k in ("young", "poisson", "friction", "restitution")}
     return ContactMaterial(young=pick["young"], poisson=pick["poisson"], friction=pick["friction"],
@@ -19,9 +19,24 @@ def contact_material(scene, entry, name):
 
 def rigid_material(scene, entry, name):
     """Walls are rigid for the contact law (E = inf); friction/restitution: the wall's, if given."""
-    from dem.hertz_mindlin import ContactMaterial
+    from dem.contact_material import ContactMaterial
     return ContactMaterial(young=math.inf, poisson=entry.get("poisson") or scene["dem"]["poisson"],
                            friction=entry.get("friction"), restitution=entry.get("restitution"), name=name)
+
+
+def contact_law(scene):
+    """The ContactLaw of [dem] law with [dem] law_params (a SceneError naming the key: an
+    unknown law lists the registered ones)."""
+    from dem import contact_laws
+    d, fname = scene["dem"], scene["_file"]
+    name = d.get("law", contact_laws.DEFAULT)
+    if name not in contact_laws.names():
+        raise SceneError(f"{fname}: [dem].law: unknown contact law {name!r} "
+                         f"(known: {', '.join(contact_laws.names())})")
+    try:
+        return contact_laws.create(name, d.get("law_params"))
+    except ValueError as e:
+        raise SceneError(f"{fname}: [dem].law_params: {str(e).splitlines()[0]}") from None
 
 
 def quaternion_axis_angle(axis, angle_deg):
@@ -69,7 +84,7 @@ def build_dem(scene, X, groups):
     from dem.cluster import Cluster
     from dem.system import DemSystem
     fname = scene["_file"]
-    system = DemSystem(gravity=scene["gravity"]["vector"])
+    system = DemSystem(gravity=scene["gravity"]["vector"], law=contact_law(scene))
     where = "[[rock]]"
     try:
         for i, r in enumerate(scene["rock"]):

@@ -221,6 +221,8 @@ TABLES = {
         "poisson": Key("float", 0.25, "-", "default contact Poisson ratio", POISSON),
         "restitution": Key("float", 0.6, "-", "default coefficient of restitution e_DE", RESTITUTION),
         "friction": Key("float", 0.4, "-", "default Coulomb friction mu_DE", FRICTION),
+        "law": Key("str", "hertz_mindlin", "-", "contact law of every DEM contact by name (dem.contact_laws: hertz_mindlin, linear_spring_dashpot, or one registered with dem.contact_laws.register); an unknown name is an error listing the known ones"),
+        "law_params": Key("params", None, "SI", "the contact law's parameters, e.g. { normal_stiffness = 1e6 } for linear_spring_dashpot (units as the law documents; hertz_mindlin takes none)", Range(None, 1e15)),
     },
     "structure": {
         "damping": Key("float", 0.0, "1/s", "mass-proportional damping alpha (force -alpha m v)", Range(0, 1e6)),

@@ -1,4 +1,5 @@
-"""DEM of rigid rocks: sphere clusters, Hertz-Mindlin contacts, triangle-set walls (the net).
+"""DEM of rigid rocks: sphere clusters, contact laws (Hertz-Mindlin by default), triangle-set walls
+(the net).
 
 Pure NumPy + Numba (never dolfinx / structure_fenicsx / coupling).  SI units throughout.
 
@@ -6,7 +7,12 @@ Modules (one concept each):
   cluster          sphere clusters, mass properties over the union of spheres, principal frame
   cluster_io       the cluster CSV format of meshes/clusters/
   generators       fill a box / ellipsoid with N spheres; the paper's T092 / T089 blocks
-  hertz_mindlin    ContactMaterial, the HM+D law, restitution -> damping map, Hertz formulas
+  contact_material ContactMaterial and the pair properties E*, G*, mu, e
+  contact_laws     the contact-law interface and registry; hertz_mindlin (the default HM+D
+                   law, restitution -> damping map, Hertz formulas), linear_spring_dashpot,
+                   coulomb_spring (the shared tangential spring), kernels (a law's kernels)
+  hertz_mindlin    the old import path of the Hertz-Mindlin names and ContactMaterial
+  compat           the Numba version-specific calls (a dispatcher's compiled entry)
   quaternion       quaternions and the free-rotor splitting (NO_SQUISH family)
   rigid_body       velocity-Verlet kick/drift of all rocks
   triangle_geometry closest point on a triangle with its (canonical) feature
@@ -34,7 +40,7 @@ Typical use (coupling)::
         f = s.triangle_node_forces(net)      # (n_nodes, 3) N on the nodes at t_{n+1}
 """
 from .cluster import Cluster
-from .hertz_mindlin import ContactMaterial
+from .contact_material import ContactMaterial
 from .system import DemSystem
 from .triangle_set import TriangleSet
 

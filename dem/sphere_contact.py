@@ -4,14 +4,15 @@ glued and never interact).
 Pairs come from a fresh cell list each step (dem.contact_search.find_sphere_pairs), called only
 when two rocks' bounding spheres overlap.  Normal n from sphere j to sphere i; contact point
 P = x_i - (r_i - delta/2) n, the same point for both, so the pair's forces and moments cancel.
-Hertz-Mindlin with R* = r_i r_j/(r_i + r_j), m* = m_I m_J/(m_I + m_J) (rock masses), E*, G*,
-gamma, mu from the two rocks' materials.  History keyed by (i, j), i < j, in per-sphere slices.
+The contact law (`contact_force`, the default law's; dem.contact_laws.kernels binds another) with
+R* = r_i r_j/(r_i + r_j), m* = m_I m_J/(m_I + m_J) (rock masses), the pair parameters from the
+two rocks' materials.  History keyed by (i, j), i < j, in per-sphere slices.
 """
 import math
 
 import numba
 
-from .hertz_mindlin import hm_force
+from .contact_laws.hertz_mindlin import force as contact_force
 from .rigid_body import add_force_at, point_velocity
 
 
@@ -20,7 +21,7 @@ def sphere_contacts(dt, off, partner, sph_x, sph_r, sph_rock, pos, vel, omega, m
                     force, torque, h_off, h_j, h_xi, nh_off, nh_j, nh_xi, acc):
     """Forces of all touching sphere pairs (i < j) listed in off/partner.
 
-    par (n_rocks, n_rocks, 4): E*, G*, gamma, mu of each rock pair.  Old history
+    par (n_rocks, n_rocks, n_params): the law's parameters of each rock pair.  Old history
     h_off (n_s+1), h_j partner ids, h_xi springs; new history written to nh_*.
     acc (3,): += normal dissipation, += friction dissipation, = elastic energy (J).
     Returns (n_contacts, largest approach speed of new contacts (m/s))."""
@@ -75,9 +76,9 @@ def sphere_contacts(dt, off, partner, sph_x, sph_r, sph_rock, pos, vel, omega, m
                     max_rate = -vn
             Rs = ri * rj / (ri + rj)
             ms = mass[I] * mass[J] / (mass[I] + mass[J])
-            fn, f0, f1, f2, d_n, d_t, el = hm_force(
+            fn, f0, f1, f2, d_n, d_t, el = contact_force(
                 delta, -vn, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz, nh_xi[nc],
-                Rs, par[I, J, 0], par[I, J, 1], ms, par[I, J, 2], par[I, J, 3], dt)
+                Rs, ms, par[I, J], dt)
             acc[0] += d_n
             acc[1] += d_t
             e_el += el

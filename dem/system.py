@@ -23,13 +23,13 @@ import numpy as np
 
 from .cluster import Cluster
 from .contact_search import find_sphere_pairs
-from .hertz_mindlin import (ContactMaterial, damping_ratio, effective_shear, effective_young,
-                            pair_friction_restitution)
+from .contact_laws import ContactLaw, create
+from .contact_material import ContactMaterial
 from .quaternion import quat_from_matrix, quat_multiply
 from .rigid_body import derive_all, kick, kinetic_energies, update_spheres
-from .sphere_contact import rocks_may_touch, sphere_contacts
+from .sphere_contact import rocks_may_touch
 from .system_step import (DONE, N_ROCK_ROWS, R_ANGMOM, R_FORCE, R_INERTIA, R_OMEGA, R_POS,
-                          R_TORQUE, R_VEL, S_BODY, S_X, dem_step, entry_point)
+                          R_TORQUE, R_VEL, S_BODY, S_X, entry_point)
 from .triangle_set import TriangleSet
 from .walls import Plane
 
@@ -56,11 +56,12 @@ def _null_set():
 
 
 class _Plan:
-    """The argument tuple of dem_step (after dt, drift, kick_after, first) for the current
-    arrays, and the function to call with it (not state: snapshots skip it; rebuilt whenever
-    an array in it is replaced)."""
+    """The argument tuple of dem_step (the law's, after dt, drift, kick_after, first) for the
+    current arrays, and the function to call with it (not state: snapshots skip it; rebuilt
+    whenever an array in it is replaced)."""
 
     def __init__(self, s):
+        self.step = s._kernels.dem_step
         set_args = [ts.kernel_args() for ts in s.triangle_sets]
         self.generation = TriangleSet.generation
         self.rate = np.zeros(1)
@@ -72,12 +73,12 @@ class _Plan:
         # if there is none yet, and it would type a new argument tuple the slow way on
         # every call (measured: +14 % on the impact step when each plan made after a
         # pair-list rebuild started with two dispatcher calls)
-        self.fn = entry_point(self.args)
+        self.fn = entry_point(self.args, self.step)
 
     def call(self, dt, drift, kick_after, first):
         st = self.fn(dt, drift, kick_after, first, *self.args)
-        if self.fn is dem_step:     # compiled by this call: take its entry from now on
-            self.fn = entry_point(self.args)
+        if self.fn is self.step:    # compiled by this call: take its entry from now on
+            self.fn = entry_point(self.args, self.step)
         return st
 
 
@@ -96,8 +97,9 @@ class DemSystem:
     momenta (kg m^2/s), angular_velocities (rad/s); masses (kg), inertias (principal, kg m^2).
     """
 
-    def __init__(self, gravity=(0.0, -9.81, 0.0)):
+    def __init__(self, gravity=(0.0, -9.81, 0.0), law=None):
         self._plan = None
+        self.law = law
         self.gravity = gravity
         self.rocks = []            # (Cluster, ContactMaterial, name)
         self.planes = []
@@ -120,6 +122,23 @@ class DemSystem:
     @gravity.setter
     def gravity(self, g):
         self._gravity = _vec3(g, "gravity")
+        self._plan = None
+
+    @property
+    def law(self):
+        """The contact law of every contact (a dem.contact_laws.ContactLaw; default
+        Hertz-Mindlin).  Set it (an instance or a registered name) before the first step."""
+        return self._law
+
+    @law.setter
+    def law(self, law):
+        if law is None or isinstance(law, str):
+            law = create() if law is None else create(law)
+        if not isinstance(law, ContactLaw):
+            raise ValueError(f"law must be a dem.contact_laws.ContactLaw or a name, got {law!r}")
+        self._law = law
+        self._kernels = law.kernels
+        self._dirty = True
         self._plan = None
 
     def _bind(self):
@@ -211,13 +230,11 @@ class DemSystem:
             return
         # only the pair parameters change; contact history and pair list stay
         ts.set_params(np.array([self._pair_params(m, material) for _, m, _ in self.rocks]
-                               ).reshape(len(self.rocks), 4))
+                               ).reshape(len(self.rocks), self._law.n_params))
 
-    @staticmethod
-    def _pair_params(m1, m2):
-        """[E*, G*, gamma, mu] of a material pair."""
-        mu, e = pair_friction_restitution(m1, m2)
-        return [effective_young(m1, m2), effective_shear(m1, m2), damping_ratio(e), mu]
+    def _pair_params(self, m1, m2):
+        """The contact law's parameter row of a material pair."""
+        return self._law.pair_params(m1, m2)
 
     def _pack(self):
         """Build the flat sphere arrays and the per-pair parameter tables."""
@@ -244,8 +261,9 @@ class DemSystem:
         npl = len(self.planes)
         self.plane_p = np.array([p.point for p in self.planes]).reshape(npl, 3)
         self.plane_n = np.array([p.normal for p in self.planes]).reshape(npl, 3)
+        npar = self._law.n_params
         self.par_pl = np.array([[pair(m, p.material) for p in self.planes] for m in mats]
-                               ).reshape(nr, npl, 4)
+                               ).reshape(nr, npl, npar)
         ns = self.sph_r.shape[0]
         self.plane_xi = np.zeros((ns, npl, 4))
         self.plane_active = np.zeros((ns, npl), dtype=np.bool_)
@@ -257,7 +275,7 @@ class DemSystem:
         self._pl_acc[2] = 0.0
         self._ss_acc[2] = 0.0
         for ts in self.triangle_sets:
-            ts.set_params(np.array([pair(m, ts.material) for m in mats]).reshape(nr, 4))
+            ts.set_params(np.array([pair(m, ts.material) for m in mats]).reshape(nr, npar))
             ts.reset_contacts(ns)
         z = np.zeros(ns + 1, np.int64)
         self._ss_h = (z, np.zeros(0, np.int64), np.zeros((0, 4)))
@@ -310,7 +328,7 @@ class DemSystem:
             no = np.zeros_like(ho)
             nj = np.zeros(n, np.int64)
             nx = np.zeros((n, 4))
-            nc, rate = sphere_contacts(dt, off, partner, self.sph_x, self.sph_r, self.sph_rock,
+            nc, rate = self._kernels.sphere_contacts(dt, off, partner, self.sph_x, self.sph_r, self.sph_rock,
                                        self.pos, self.vel, self.omega, self.mass, self.par_rr,
                                        self.force, self.torque, ho, hj, hx, no, nj, nx,
                                        self._ss_acc)
@@ -417,6 +435,10 @@ class DemSystem:
         for ts, saved in zip(self.triangle_sets, snapshot["sets"]):
             self._restore_attrs(ts, saved, self._SNAP_SKIP_SET)
             ts._bind()
+
+    # the names every stateful object of the coupling uses for the same pair
+    state_dict = save_state
+    load_state_dict = restore_state
 
     # ------------------------------------------------------------------ outputs
     def triangle_node_forces(self, set_id=0):

@@ -18,8 +18,8 @@ first = that index, which carries on with that set (its check skipped: the list 
 import math
 
 import numba
-import numpy as np
 
+from .compat import compiled_entry
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
@@ -111,41 +111,15 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
     return NEEDS_CALLER
 
 
-_ENTRIES = {}      # the Numba types of the arguments (_type_key) -> compiled entry
+_HEAD = (numba.float64, numba.boolean, numba.boolean, numba.int64)
 
 
-def _type_key(args):
-    """What Numba's typeof sees of each argument: array dtype, rank, layout, writeability and
-    alignment; the Python type of anything else (tuples recursively)."""
-    out = []
-    for a in args:
-        if isinstance(a, tuple):
-            out.append(_type_key(a))
-        elif isinstance(a, np.ndarray):
-            f = a.flags
-            out.append((a.dtype, a.ndim, f.c_contiguous, f.f_contiguous, f.writeable, f.aligned))
-        else:
-            out.append(type(a))
-    return tuple(out)
-
-
-def entry_point(args):
-    """dem_step's compiled entry for exactly the Numba types of args (the arguments after
-    dt, drift, kick_after, first, which callers pass as float, bool, bool, int), or dem_step
-    itself if there is none.
+def entry_point(args, step=dem_step):
+    """The compiled entry of `step` (dem_step, or a contact law's copy of it) for exactly the
+    Numba types of args (the arguments after dt, drift, kick_after, first, which callers pass
+    as float, bool, bool, int), or `step` itself if there is none (dem.compat.compiled_entry).
 
     The dispatcher types every argument on every call, about 0.8 us here, most of it for the
     tuple of set tuples (Numba 0.56 fingerprints long tuples unreliably and falls back to its
-    slow typeof); a caller that keeps the same argument objects can skip that, as the types
-    of given objects do not change.  Resolving new types takes about 0.5 ms, a known key
-    5 us.  Numba internals used: Dispatcher.typeof_pyval and get_overload (Numba 0.5x)."""
-    try:
-        key = _type_key(args)
-        fn = _ENTRIES.get(key)
-        if fn is None:
-            head = (numba.float64, numba.boolean, numba.boolean, numba.int64)
-            fn = dem_step.get_overload(head + tuple(dem_step.typeof_pyval(a) for a in args))
-            _ENTRIES[key] = fn
-        return fn
-    except (KeyError, AttributeError, TypeError, ValueError):
-        return dem_step
+    slow typeof)."""
+    return compiled_entry(step, _HEAD, args)

@@ -1,5 +1,7 @@
 """Time-step limits of the DEM.
 
+The contact-law quantities come from the system's law (ContactLaw.contact_duration and
+peak_stiffness); the figures below are Hertz-Mindlin's.
 - Hertz contact duration t_c = 2.87 (m*^2 / (R* E*^2 v))^(1/5) at the impact speed v, for the
   stiffest / shortest pairing of each rock (largest sphere radius, each partner: planes,
   triangle sets, other rocks); accuracy asks for >= 50 steps per contact (a warning is given
@@ -16,33 +18,33 @@ The recommended dt is the smallest of t_c/steps_per_contact and 0.3 dt_R.
 """
 import math
 
-from .hertz_mindlin import (effective_young, hertz_contact_duration, hertz_max_overlap)
 
 RAYLEIGH_FRACTION = 0.3
 
 
 def _partners(system):
-    """(label, rock index, E*, m*, R* factor) for every pairing the system can have (the
-    factor is 1 for walls, 1/2 for two equal spheres of two rocks)."""
+    """(label, rock index, rock material, partner material, m*, R* factor) for every pairing
+    the system can have (the factor is 1 for walls, 1/2 for two equal spheres of two rocks)."""
     out = []
     for i, (c, mat, name) in enumerate(system.rocks):
         for p in system.planes:
-            out.append((f"{name}-{p.name}", i, effective_young(mat, p.material), c.mass, 1.0))
+            out.append((f"{name}-{p.name}", i, mat, p.material, c.mass, 1.0))
         for ts in system.triangle_sets:
-            out.append((f"{name}-{ts.name}", i, effective_young(mat, ts.material), c.mass, 1.0))
+            out.append((f"{name}-{ts.name}", i, mat, ts.material, c.mass, 1.0))
         for j, (c2, mat2, name2) in enumerate(system.rocks):
             if j > i:
                 ms = c.mass * c2.mass / (c.mass + c2.mass)
-                out.append((f"{name}-{name2}", i, effective_young(mat, mat2), ms, 0.5))
+                out.append((f"{name}-{name2}", i, mat, mat2, ms, 0.5))
     return out
 
 
 def shortest_contact_duration(system, speed):
-    """(t_c s, label) of the shortest Hertz contact of any pairing at approach speed (m/s)."""
+    """(t_c s, label) of the shortest contact of any pairing at approach speed (m/s)."""
     best = (math.inf, "none")
-    for label, i, Es, ms, f in _partners(system):
+    law = system.law
+    for label, i, m1, m2, ms, f in _partners(system):
         R = f * float(system.rocks[i][0].radii.max())
-        tc = hertz_contact_duration(R, Es, ms, speed)
+        tc = law.contact_duration(m1, m2, R, ms, speed)
         if tc < best[0]:
             best = (tc, label)
     return best
@@ -80,10 +82,9 @@ def recommended_time_step(system, impact_speed=None, steps_per_contact=50):
     # explicit stability of the stiffest contact spring at its peak overlap
     om = 0.0
     kmax = {}
-    for label2, i, Es, ms, f in _partners(system):
+    for label2, i, m1, m2, ms, f in _partners(system):
         R = f * float(system.rocks[i][0].radii.max())
-        dmax = hertz_max_overlap(R, Es, ms, impact_speed)
-        kn = 2.0 * Es * math.sqrt(R * dmax)
+        kn = system.law.peak_stiffness(m1, m2, R, ms, impact_speed)
         om = max(om, math.sqrt(kn / ms))
         kmax[label2] = kn
     reasons["dt_spring_stability"] = 2.0 / om if om > 0 else math.inf

@@ -65,8 +65,10 @@ contact sliding across edges keeps its spring and its stored energy is counted o
 Force exchange: the contact point P = sum_i w_i x_i over the feature's nodes.  The rock
 receives F at P; node i receives -w_i F.  Because sum w_i = 1 and sum w_i x_i = P, forces and
 moments about any point balance to round-off.  Contact velocity of the surface: sum_i w_i v_i.
-The law is dem.hertz_mindlin with R* = r (flat wall), m* = rock mass, E*, G*, gamma, mu per rock
-from the set's material.  Cost: per touching triangle one closest-feature evaluation plus the
+The law: the pieces of the contact law's functions (elastic_force, damped_normal, ...; the
+default law's, dem.contact_laws.kernels binds another) with R* = r (flat wall), m* = rock mass
+and the pair parameters of each rock with the set's material.  (Hertz: phi above is the
+potential of elastic_force; a law's own potential takes its place.)  Cost: per touching triangle one closest-feature evaluation plus the
 interior edges (about 1.5) and vertices (about 0.5) it owns whose neighbours touch too, each
 merged into the feature list in O(1) (per-node slots).  An edge needs no evaluation when the
 closest point of one of its two faces lies on it (then that point is the edge's closest point
@@ -78,7 +80,8 @@ import math
 import numba
 import numpy as np
 
-from .hertz_mindlin import hm_tangential
+from .contact_laws.hertz_mindlin import (damped_normal, elastic_energy, elastic_force,
+                                         has_dashpot, patch_dashpot, tangential_force)
 from .rigid_body import add_force_at, point_velocity
 from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
@@ -246,7 +249,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     node ids, then their edge / vertex coefficients and edge neighbours (cell_coefficients);
     pair_off/pair_tri: Verlet pair list; sph_*: sphere centres (m), radii (m), rock ids;
     pos, vel, omega, mass: rock centres of mass, velocities, world angular velocities, masses;
-    par (n_rocks,4): E*, G*, gamma, mu of each rock against this set.
+    par (n_rocks, n_params): the law's parameters of each rock against this set.
     Adds to force/torque (rocks) and writes node_force (N) after clearing the touched[:n_touched]
     rows of the previous step.  Old history h_* (per sphere offsets h_off, keys (kind, a, b,
     tri), normals, spring vectors) is read; the new one nh_* written (every term with a
@@ -472,14 +475,11 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         for o in range(nold):
             if used[o] == 0:
                 acc[1] += h_key[h0 + o, 4] * h_xi[h0 + o, 3]
-        # ---- forces. Elastic: every term's Hertz force times its coefficient (the gradient
+        # ---- forces. Elastic: every term's elastic force times its coefficient (the gradient
         # of U). Normal dashpot: ONE per sphere and surface, along the resultant elastic force,
         # at the force-weighted contact point (see the module docstring).
         ir = sph_rock[s]
-        Es = par[ir, 0]
-        Gs = par[ir, 1]
-        gam = par[ir, 2]
-        mu = par[ir, 3]
+        pr = par[ir]
         ms = mass[ir]
         fsum = 0.0          # sum of |c| x elastic normal force (N)
         Ex = 0.0            # resultant elastic force on the rock (N)
@@ -503,8 +503,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             fscr[y, 17] = Vx
             fscr[y, 18] = Vy
             fscr[y, 19] = Vz
-            dl = r - gd[y]
-            fe = (4.0 / 3.0) * Es * math.sqrt(r) * dl * math.sqrt(dl)
+            fe = elastic_force(r - gd[y], r, pr)
             fscr[y, 20] = fe
             cf = c * fe
             Ex += cf * gn[y, 0]
@@ -529,7 +528,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         # (dissipative term by term); with saddles, whose subtracted dashpots can feed energy
         # into light net nodes, the sphere gets one dashpot for the whole surface
         patch = nsad > 0
-        if patch and Fel > 0.0 and fsum > 0.0 and gam > 0.0:
+        if patch and Fel > 0.0 and fsum > 0.0 and has_dashpot(pr):
             nbx = Ex / Fel
             nby = Ey / Fel
             nbz = Ez / Fel
@@ -545,10 +544,8 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             vy -= Uy * inv
             vz -= Uz * inv
             rate = -(vx * nbx + vy * nby + vz * nbz)
-            # the Hertz overlap and stiffness that carry the resultant force
-            db = (Fel / ((4.0 / 3.0) * Es * math.sqrt(r))) ** (2.0 / 3.0)
-            kb = 2.0 * Es * math.sqrt(r * db)
-            Fd = 2.0 * gam * math.sqrt(ms * kb) * rate
+            # the dashpot of the contact that carries the resultant elastic force
+            Fd = patch_dashpot(Fel, rate, r, ms, pr)
             if Fd < -Fel:
                 Fd = -Fel                  # a dashpot never pulls
             lam = (Fel + Fd) / Fel
@@ -592,21 +589,18 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                     max_rate = -vn
             dl = r - gd[y]
             fe = fscr[y, 20]
-            sq = math.sqrt(r * dl)
             fn = lam * fe
             if not patch:
-                fn = fe - 2.0 * gam * math.sqrt(ms * 2.0 * Es * sq) * vn
-                if fn < 0.0:
-                    fn = 0.0               # a dashpot never pulls
+                fn = damped_normal(fe, dl, -vn, r, ms, pr)
                 acc[0] += c * (fn - fe) * (-vn) * dt
-            f0, f1, f2, d_t, e_t = hm_tangential(
-                fn, sq, vx - vn * nx, vy - vn * ny, vz - vn * nz,
-                nx, ny, nz, nh_xi[nc], Gs, mu, dt)
+            f0, f1, f2, d_t, e_t = tangential_force(
+                fn, dl, r, vx - vn * nx, vy - vn * ny, vz - vn * nz,
+                nx, ny, nz, nh_xi[nc], pr, dt)
             if c < 0:
                 nneg += 1
             net += c
             acc[1] += c * d_t
-            e_el += c * (0.4 * fe * dl + e_t)
+            e_el += c * (elastic_energy(fe, dl, r, pr) + e_t)
             cf = c * (fn if not patch else fe)
             dd = abs(c * fe) * dfac
             Fx = cf * nx + dd * nbx + c * f0

@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
-from .hertz_mindlin import ContactMaterial
+from .contact_material import ContactMaterial
 from .triangle_contact import MAXC, cell_coefficients, new_scratch
 
 # the set's integer state sti (int64) and float state stf (float64), shared with the compiled

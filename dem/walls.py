@@ -2,7 +2,8 @@
 
 A plane is a half-space boundary: point p0 and unit normal n pointing into the free side.  A
 sphere with signed distance d = (c - p0).n < r is in contact with overlap r - d; the contact
-point is the centre's projection on the plane.  Hertz with R* = r, m* = rock mass.  The
+point is the centre's projection on the plane.  The contact law (`contact_force`, the default
+law's; dem.contact_laws.kernels binds another) with R* = r, m* = rock mass.  The
 tangential history is a dense (n_spheres, n_planes, 3) array, zeroed when a contact ends.
 """
 import math
@@ -11,7 +12,8 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from .hertz_mindlin import ContactMaterial, hm_force
+from .contact_laws.hertz_mindlin import force as contact_force
+from .contact_material import ContactMaterial
 from .rigid_body import add_force_at, point_velocity
 
 
@@ -43,8 +45,8 @@ def plane_contacts(dt, p0, pn, sph_x, sph_r, sph_rock, pos, vel, omega, mass, pa
                    force, torque, xi, active, acc):
     """Contact forces of all spheres against all planes for one step.
 
-    p0, pn (n_planes,3): points (m) and unit normals; par (n_rocks, n_planes, 4): E*, G*,
-    gamma, mu; xi (n_spheres, n_planes, 4) tangential springs + their energy; active (n_spheres, n_planes)
+    p0, pn (n_planes,3): points (m) and unit normals; par (n_rocks, n_planes, n_params): the
+    law's pair parameters; xi (n_spheres, n_planes, 4) tangential springs + their energy; active (n_spheres, n_planes)
     contact flags.  acc (3,): += normal dissipation, += friction dissipation, = elastic energy
     (J).  Returns the largest approach speed (m/s) of contacts that started this step."""
     e_el = 0.0
@@ -78,10 +80,9 @@ def plane_contacts(dt, p0, pn, sph_x, sph_r, sph_rock, pos, vel, omega, mass, pa
                 active[s, p] = True
                 if -vn > max_rate:
                     max_rate = -vn
-            fn, f0, f1, f2, d_n, d_t, el = hm_force(
+            fn, f0, f1, f2, d_n, d_t, el = contact_force(
                 r - d, -vn, vx - vn * nx, vy - vn * ny, vz - vn * nz, nx, ny, nz,
-                xi[s, p], r, par[ir, p, 0], par[ir, p, 1], mass[ir], par[ir, p, 2],
-                par[ir, p, 3], dt)
+                xi[s, p], r, mass[ir], par[ir, p], dt)
             acc[0] += d_n
             acc[1] += d_t
             e_el += el
