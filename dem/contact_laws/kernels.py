@@ -50,8 +50,8 @@ def kernels_for(functions):
     k = _BUILT.get(functions)
     if k is not None:
         return k
-    from . import get, DEFAULT
-    if functions is get(DEFAULT).functions:
+    from .hertz_mindlin import HertzMindlin
+    if functions is HertzMindlin.functions:
         k = default_kernels()
     else:
         from .. import sphere_contact, system_step, triangle_contact, walls
