@@ -62,8 +62,6 @@ _S_SCALARS = ("_started", "time", "steps", "dissipated", "external_work", "inter
 _S_ARRAYS_SMALL = ("_work_tail", "_work_inc")          # 2-vectors, the same on every rank
 _S_NODE = ("_v_prev_half", "_vn")                     # owned per-node arrays on Structure
 _ST_NODE = ("u", "v", "f_ext")                        # owned per-node arrays on NodalState
-_STRONG = ("_F", "_F_prev", "_omega", "steps", "total_iterations", "max_iterations_used",
-           "max_residual", "not_converged", "dem_time")
 
 
 def _plain(obj):
@@ -284,7 +282,9 @@ def _read(path):
 
 
 def save(sim, loop, out_tables, directory):
-    """Write DIR/checkpoint.npz (collective; rank 0 writes, atomically)."""
+    """Write DIR/checkpoint.npz (collective; rank 0 writes, atomically). loop: the run loop's
+    record (coupling.run_loop: its own, the stepper's and the observers' state dicts); the
+    structure, the DEM and the strong coupling give their own states."""
     comm = sim.comm
     data = {"ranks": comm.size, "dt": sim.dt, "scene": sim.scene["scene"]["name"],
             "loop": dict(loop), "files": out_tables.marks()}
@@ -293,8 +293,7 @@ def save(sim, loop, out_tables, directory):
     if sim.dem is not None:
         data["dem"] = sim.dem.save_state()
     if sim.strong is not None:
-        data["strong"] = {k: (np.array(getattr(sim.strong, k)) if isinstance(getattr(sim.strong, k), np.ndarray)
-                              else getattr(sim.strong, k)) for k in _STRONG}
+        data["strong"] = sim.strong.state_dict()
     if comm.rank == 0:
         os.makedirs(directory, exist_ok=True)
         arrays = {}
@@ -328,7 +327,7 @@ def load(directory, scene=None):
 
 def restore(sim, data):
     """Put the checkpoint's state into a freshly built Simulation of the same scene; returns
-    the loop dict (collective). A state that does not fit the scene: CheckpointError."""
+    the loop record for the run loop to hand out (collective). A state that does not fit the scene: CheckpointError."""
     try:
         return _restore(sim, data)
     except CheckpointError:
@@ -350,18 +349,11 @@ def _restore(sim, data):
         _restore_structure(sim.structure, data["structure"])
     if sim.dem is not None:
         sim.dem.restore_state(data["dem"])
-        if sim.interface is not None:
-            x, v = sim.interface.pull()
-            sim.dem.set_triangle_nodes(x, v, sim.net_set)
+        sim.model.sync_net()
     if sim.strong is not None:
         if "strong" not in data:
             raise CheckpointError(f"{where}: the checkpoint ran with the weak coupling scheme")
-        for k, v in data["strong"].items():
-            cur = getattr(sim.strong, k)
-            if isinstance(cur, np.ndarray):
-                cur[...] = v
-            else:
-                setattr(sim.strong, k, v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
+        sim.strong.load_state_dict(data["strong"])
     return dict(data["loop"])
 
 

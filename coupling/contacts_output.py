@@ -71,7 +71,7 @@ class ContactsOutput(OutputObserver):
             F = self.force.get((rock, partner), np.zeros(3))
             self.csv.row([t, rock, partner] + F.tolist() + [float(np.linalg.norm(J))] + J.tolist())
 
-    def state(self):
+    def state_dict(self):
         return {**csv_mark(self.csv), "impulse": {k: v.copy() for k, v in self.impulse.items()}}
 
     def close(self, summary):

@@ -1,19 +1,35 @@
-"""The optional run outputs (reactions, probes, rock frames for ParaView, contacts, filtered
-forces) behind one small interface, so the run loop calls a list of them.
+"""What the run loop calls besides the steppers: observers, behind one small interface.
 
-An observer is built from the Simulation and its output folder and lives for one `run`:
+Every output of a run is an observer: the energy rows and their balance check, the forces
+rows and the structure's blow-up check, the XDMF frames, the rocks rows and their checks,
+the progress bar, the optional outputs (reactions, probes, rock frames, contacts, filtered
+forces) and any observer registered here. An observer is built with no arguments and lives
+for one `Simulation.run`; every hook is optional (the base class's do nothing, and the loop
+calls only the hooks a class overrides):
 
-    open(out, sim, saved)   saved: what its `state()` returned at the checkpoint a restart
-                            continues from (files are cut back to their sizes then and
-                            appended to), or None for a fresh run (files written anew)
-    at_output(t, step)      at each output row, at time t = step * dt [s] (collective: every
-                            rank calls it; only rank 0 writes)
-    state()                 a picklable dict kept in the checkpoint's loop record
-    close(summary)          at the end: close files, add its entries to the summary dict
+    open(out, sim, saved)   out: the output folder; saved: what its `state_dict()` returned at
+                            the checkpoint a restart continues from (`load_state_dict(saved)`
+                            by default; files are cut back to their sizes then and appended
+                            to), or None for a fresh run (files written anew)
+    before_step(step, t)    every step, before it: the state of t = step * dt [s]
+    at_output(t, step)      at each output row (step % output.interval steps == 0), after the
+                            structure's half of the step and before the rocks' half; may
+                            return a reason to stop the run after this step (with a
+                            checkpoint: the state stays consistent); raise
+                            simulation.RunStopped for a state that is not usable
+    after_step(step, t)     every step, after it (t is still that of its start)
+    state_dict()            a dict of plain values and numpy arrays kept in the checkpoint
+    end()                   after the loop, also on an unexpected error: release files
+    close(summary)          at a normal end or a stop: close files, add entries to summary
 
-`make_observers(sim, saved)` returns the ones the scene enables, in the order they run (the
-force filter last: it reads the finished CSV files of the others).
+All hooks are collective: every rank calls them; only rank 0 writes files (`sim.rank`).
+Per-step hooks run on the hot path: keep them to a comparison unless they act.
+
+An observer is an extension: one file with a subclass of OutputObserver and one call of
+`register(name, cls)`; `Simulation.run(observers=[name, ...])` enables it for a run (after the
+scene's optional outputs, before the force filter, which reads their finished files).
 """
+from .scene import SceneError
 
 
 def csv_table(path, columns, enabled=True, saved=None):
@@ -27,40 +43,93 @@ def csv_table(path, columns, enabled=True, saved=None):
 
 
 def csv_mark(table):
-    """{size, sha256} of a table's rows so far (rank 0), {} elsewhere: for `state()`."""
+    """{size, sha256} of a table's rows so far (rank 0), {} elsewhere: for `state_dict()`."""
     return table.mark() if table.enabled else {}
 
 
 class OutputObserver:
-    """Base: no state, nothing to add to the summary."""
+    """Base: no state, nothing to add to the summary. `name` keys its state in the checkpoint."""
     name = "observer"
 
     def open(self, out, sim, saved=None):
         self.out, self.sim = out, sim
+        if saved is not None:
+            self.load_state_dict(saved)
+
+    def before_step(self, step, t):
+        pass
 
     def at_output(self, t, step):
         pass
 
-    def state(self):
+    def after_step(self, step, t):
+        pass
+
+    def state_dict(self):
         return {}
+
+    def load_state_dict(self, d):
+        pass
+
+    def end(self):
+        pass
 
     def close(self, summary):
         pass
 
 
-def make_observers(sim, saved=None):
-    """The observers the scene enables, opened (collective). saved: {name: state} from a
-    checkpoint's loop record, or None."""
+def overrides(ob, hook):
+    """True when ob's class defines its own `hook` (the loop calls only those)."""
+    return getattr(type(ob), hook) is not getattr(OutputObserver, hook)
+
+
+# -- the registry of named observers (extensions) ---------------------------------------
+OBSERVERS = {}
+
+
+def register(name, cls):
+    """Make `cls` (an OutputObserver subclass) selectable as `name`; returns cls."""
+    if not (isinstance(name, str) and name):
+        raise ValueError(f"observer name must be a non-empty string, got {name!r}")
+    if not (isinstance(cls, type) and issubclass(cls, OutputObserver)):
+        raise TypeError(f"observer {name!r}: {cls!r} is not an OutputObserver subclass")
+    OBSERVERS[name] = cls
+    return cls
+
+
+def registered(names, where):
+    """The classes of `names` (a list of registered names); an unknown one: one SceneError
+    line naming `where` and the known names."""
+    out = []
+    for n in names:
+        if n not in OBSERVERS:
+            known = ", ".join(sorted(OBSERVERS)) or "none registered"
+            raise SceneError(f"{where}: observers: unknown observer {n!r} (known: {known})")
+        out.append(OBSERVERS[n])
+    return out
+
+
+def make_observers(sim, saved=None, names=()):
+    """The optional observers the scene enables and the registered ones named, opened
+    (collective), in the order they run: the force filter last (it reads the finished CSV
+    files of the others). saved: {name: state} from a checkpoint's loop record, or None."""
     from .reactions_output import ReactionsOutput
     from .probes import ProbesOutput
     from .rock_vtk import RockFrames
     from .contacts_output import ContactsOutput
     from .signal_filter import FilteredForces
+    extra = registered(names, sim.scene["_file"])
     saved = saved or {}
     obs = []
-    for cls in (ReactionsOutput, ProbesOutput, RockFrames, ContactsOutput, FilteredForces):
+    for cls in (ReactionsOutput, ProbesOutput, RockFrames, ContactsOutput):
         if cls.enabled(sim):
-            ob = cls()
-            ob.open(sim.out, sim, saved.get(cls.name))
-            obs.append(ob)
-    return obs
+            obs.append(cls)
+    obs += extra
+    if FilteredForces.enabled(sim):
+        obs.append(FilteredForces)
+    opened = []
+    for cls in obs:
+        ob = cls()
+        ob.open(sim.out, sim, saved.get(cls.name))
+        opened.append(ob)
+    return opened

@@ -75,7 +75,7 @@ class ProbesOutput(OutputObserver):
         for name, node, row in zip(self.labels, self.nodes, vals):
             self.csv.row([t, name, str(int(node))] + row.tolist())
 
-    def state(self):
+    def state_dict(self):
         return csv_mark(self.csv)
 
     def close(self, summary):

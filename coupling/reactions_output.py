@@ -67,7 +67,7 @@ class ReactionsOutput(OutputObserver):
             self.peak[n] = max(self.peak[n], float(m))
         self.csv.row([t] + R.ravel().tolist())
 
-    def state(self):
+    def state_dict(self):
         return {**csv_mark(self.csv), "peak": dict(self.peak)}
 
     def close(self, summary):

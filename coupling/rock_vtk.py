@@ -79,5 +79,5 @@ class RockFrames(OutputObserver):
         self.frames.append((float(t), name))
         write_text(os.path.join(self.out, INDEX), index_xml(self.frames))
 
-    def state(self):
+    def state_dict(self):
         return {"frames": list(self.frames)}

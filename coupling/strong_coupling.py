@@ -11,7 +11,7 @@ fixed point
 so the contact spring between a rock and the light net nodes is integrated implicitly on the
 net side. For one node of mass m on a contact spring k this is x_n+1 (1 + h^2) = 2 x_n - x_n-1
 with h^2 = k dt^2/m (subcycled DEM: ~ k dt^2/2m on x_n+1, the rest on x_n), stable for every
-dt, while the weak scheme needs h < 2 (`Simulation._contact_node_dt`). The structure's own
+dt, while the weak scheme needs h < 2 (`TimeStepPolicy.contact_node_dt`). The structure's own
 limit (membrane waves) is unchanged: only the contact mode becomes implicit.
 
 Each iteration costs one DEM step (nsub sub-steps) from a saved DEM state plus vector updates:
@@ -73,7 +73,6 @@ class StrongCoupling:
         self._x_old = np.zeros((n, 3))
         self._x_new = np.zeros((n, 3))
         self._v_new = np.zeros((n, 3))
-        self._xk = np.zeros((n, 3))
         self._omega = self.omega0
         self._maps = None                   # PETSc views of the structure's (v0, g) + scatter
         self.keep_history = keep_history
@@ -111,26 +110,12 @@ class StrongCoupling:
                 obj.destroy()
             self._maps = None
 
-    # -- one DEM evaluation F~(F): the weak scheme's _dem_advance without push -----------
+    # -- one DEM evaluation F~(F): the weak scheme's DEM advance without push -----------
     def _dem_eval(self, dt, nsub):
-        sim, dem = self.sim, self.sim.dem
-        f = self._f_avg
-        f[:] = 0.0
-        h = dt / nsub
-        for k in range(1, nsub + 1):
-            a = k / nsub
-            if k == nsub:
-                xk = self._x_new
-            else:
-                np.multiply(self._x_old, 1 - a, out=self._xk)
-                self._xk += a * self._x_new
-                xk = self._xk
-            dem.set_triangle_nodes(xk, self._v_new, sim.net_set)
-            dem.step(h)
-            f += dem.triangle_node_forces(sim.net_set)
-        if nsub > 1:
-            f /= nsub
-        return f
+        f = self.sim._dem_path.forces(self._x_old, self._x_new, self._v_new, dt, nsub, self._f_avg)
+        # F~ in its own array, summed from +0 (so without negative zeros)
+        np.add(f, 0.0, out=self._f_avg)
+        return self._f_avg
 
     def step(self, dt):
         """Advance structure and DEM from t_n to t_n+1 (collective); returns (iterations,
@@ -192,6 +177,24 @@ class StrongCoupling:
         if self.keep_history:
             self.history.append((it, rel))
         return it, rel
+
+    # -- checkpoint -----------------------------------------------------------------------
+    STATE = ("_F", "_F_prev", "_omega", "steps", "total_iterations", "max_iterations_used",
+             "max_residual", "not_converged", "dem_time")
+
+    def state_dict(self):
+        """The last two interface forces, the Aitken factor and the counters (copies)."""
+        return {k: (np.array(getattr(self, k)) if isinstance(getattr(self, k), np.ndarray) else getattr(self, k))
+                for k in self.STATE}
+
+    def load_state_dict(self, d):
+        """Arrays are written in place (the same shapes); scalars set."""
+        for k, v in d.items():
+            cur = getattr(self, k)
+            if isinstance(cur, np.ndarray):
+                cur[...] = v
+            else:
+                setattr(self, k, v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
 
     def summary(self):
         """Counters for the run summary (plain numbers)."""

@@ -1,0 +1,160 @@
+"""The time step of a coupled run: its stability limits, the chosen dt, the DEM sub-steps.
+
+Limits [s] (`limits`, by name; `rockfall check` prints them and scripts parse them):
+- "structure:<component>": each structural component's stable explicit step, "structure" the
+  smallest of them;
+- "contact-net node": a rock on the lightest free net node (contact spring + dashpot, the
+  notes' damped bound), with "structure+contact" the two frequencies added in quadrature
+  (a net node in contact carries both stiffnesses).
+The stable step is the smallest binding limit (the strong scheme treats the contact on the
+net implicitly: its two contact limits do not bind); dt = "auto" is time.safety x it, or the
+DEM's recommended step when nothing else binds. A given dt above it is refused unless
+time.force_dt. The DEM sub-steps per structure step: enough for its recommended step, or
+coupling.subcycles.
+"""
+import math
+
+import numpy as np
+
+from .scene import SceneError, check_run_size
+
+
+class TimeStepPolicy:
+    """Computed once from the scene and the built Model (raises SceneError for a dt, a
+    subcycles value or a run size the scene may not have). Attributes: limits, stable_dt,
+    dt, subcycles, n_steps, dem_dt_recommended (None without rocks), dem_reasons,
+    binding_limit, dt_net, dt_over_net, strong (the scheme is "strong")."""
+
+    def __init__(self, scene, model):
+        self.scene = scene
+        self.model = model
+        self._choose()
+
+    def _choose(self):
+        sc, m = self.scene, self.model
+        t = sc["time"]
+        limits = {}
+        if m.structure is not None:
+            dt_s, per = m.structure.stable_dt()
+            limits.update({f"structure:{k}": v for k, v in per.items()})
+            limits["structure"] = dt_s
+        strong = self.strong = sc["coupling"]["scheme"] == "strong"
+        if strong and m.interface is None:
+            raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
+        if m.interface is not None:
+            limits["contact-net node"] = self.contact_node_dt()
+            # a net node in contact carries the membrane's and the contact's stiffness: their
+            # frequencies add in quadrature (omega^2 <= omega_s^2 + omega_c^2, Weyl)
+            limits["structure+contact"] = 1.0 / math.sqrt(1.0 / limits["structure"] ** 2 +
+                                                          1.0 / limits["contact-net node"] ** 2)
+        # strong coupling treats the contact on the net implicitly: its node limit does not bind
+        binding = {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))}
+        stable = min(binding.values()) if binding else math.inf
+        self.dem_dt_recommended = None
+        if m.dem is not None:
+            self.dem_dt_recommended, self.dem_reasons = m.dem.recommended_time_step(self.impact_speed())
+        if t["dt"] == "auto":
+            dt = t["safety"] * stable if math.isfinite(stable) else self.dem_dt_recommended
+        else:
+            dt = t["dt"]
+            if dt > stable and not t["force_dt"]:
+                worst = min(binding, key=binding.get)
+                raise SceneError(f"{sc['_file']}: time.dt: {dt:.4g} s is above the stable step {stable:.4g} s "
+                                 f"(set by {worst}); lower it, use \"auto\", or set time.force_dt = true")
+        if dt > t["end"]:
+            dt = t["end"]
+        self.dt = dt
+        self.stable_dt = stable
+        self.limits = limits
+        self._name_binding_limit(binding)
+        self.subcycles = self._subcycles(dt)
+        self.n_steps = int(math.ceil(t["end"] / dt - 1e-9))
+        check_run_size(sc, dt, self.n_steps, self.subcycles, stable,
+                       min(binding, key=binding.get) if binding else "the DEM contact step",
+                       m.structure is not None)
+
+    def _subcycles(self, dt):
+        sc = self.scene
+        sub = sc["coupling"]["subcycles"]
+        if self.model.dem is None:
+            return 0
+        if sub == "auto":
+            return max(1, int(math.ceil(dt / self.dem_dt_recommended * (1 - 1e-12))))
+        if sub != int(sub) or sub < 1:
+            raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
+        return int(sub)
+
+    def contact_node_dt(self):
+        """Stability of the contact spring between a sphere and the lightest net node:
+        omega^2 = k_max (1/m_rock + 1/m_node), k_max = 2 E* sqrt(R delta_max) at the largest
+        Hertz overlap for the current approach speed (the notes' bound with sum N_i^2 <= 1)."""
+        from dem.hertz_mindlin import effective_young, hertz_max_overlap
+        dem, itf = self.model.dem, self.model.interface
+        m_node = itf.min_free_node_mass()
+        if not math.isfinite(m_node):
+            return math.inf
+        net_mat = dem.triangle_sets[self.model.net_set].material
+        speed = self.impact_speed()
+        overlap = self.initial_net_overlap()
+        dt = math.inf
+        from dem.hertz_mindlin import damping_ratio
+        for i, (cl, mat, name) in enumerate(dem.rocks):
+            Es = effective_young(mat, net_mat)
+            R = float(cl.radii.max())
+            # a rock that starts overlapping the net is at least that deep in contact
+            d = max(hertz_max_overlap(R, Es, cl.mass, speed), float(overlap[i]))
+            k = 2.0 * Es * math.sqrt(R * d)
+            omega = math.sqrt(k * (1.0 / cl.mass + 1.0 / m_node))
+            # the contact dashpot c = 2 gamma sqrt(m_rock k) acts on a node far lighter than the
+            # rock: its damping ratio on the node-contact mode is large, and the explicit step
+            # shrinks to (2/omega)(sqrt(1 + xi^2) - xi) (the notes' damped limit)
+            m_eff = 1.0 / (1.0 / cl.mass + 1.0 / m_node)
+            xi = damping_ratio(mat.restitution) * math.sqrt(cl.mass / m_eff)
+            dt = min(dt, 2.0 / omega * (math.sqrt(1.0 + xi * xi) - xi))
+        return dt
+
+    def initial_net_overlap(self):
+        """Largest initial overlap [m] of each rock's spheres with the net's triangles (0 if
+        none): sphere radius minus the distance of its centre to the nearest triangle."""
+        from dem.triangle_geometry import point_triangle_distance2
+        dem, itf = self.model.dem, self.model.interface
+        x, _ = itf.pull()
+        x = np.ascontiguousarray(x)
+        tri = itf.triangles
+        sx, sr = dem.sphere_positions()
+        rock_of = dem.sph_rock
+        out = np.zeros(len(dem.rocks))
+        lo = x[tri].min(axis=1)
+        hi = x[tri].max(axis=1)
+        for k in range(len(sr)):
+            p, r = sx[k], float(sr[k])
+            near = np.nonzero(((lo - r <= p) & (p <= hi + r)).all(axis=1))[0]
+            if not len(near):
+                continue
+            d2 = min(point_triangle_distance2(p[0], p[1], p[2], x, *(int(n) for n in tri[j])) for j in near)
+            out[rock_of[k]] = max(out[rock_of[k]], r - math.sqrt(d2))
+        return out
+
+    def impact_speed(self):
+        """The fastest rock surface point [m/s] (centre speed + spin x bounding radius), at
+        least 1 m/s."""
+        dem = self.model.dem
+        w = dem.angular_velocities
+        return max([1.0] + [float(np.linalg.norm(dem.vel[i]) + np.linalg.norm(w[i]) * cl.bounding_radius)
+                            for i, (cl, _, _) in enumerate(dem.rocks)])
+
+    def _name_binding_limit(self, binding):
+        """binding_limit: the named limit that sets the stable step (the aggregate "structure"
+        is reported by its component); dt_net: the net's own stable step (the smallest
+        membrane component's) [s]; dt_over_net: dt / dt_net (None without a membrane)."""
+        named = {k: v for k, v in binding.items() if k != "structure"}
+        self.binding_limit = min(named, key=named.get) if named else "DEM contact step"
+        s = self.model.structure
+        mem = [self.limits[f"structure:{c.name}"] for c in (s.components if s else [])
+               if getattr(c, "cell_name", None) == "triangle" and f"structure:{c.name}" in self.limits]
+        self.dt_net = min(mem) if mem else None
+        self.dt_over_net = self.dt / self.dt_net if self.dt_net else None
+
+    def report(self):
+        """{binding_limit, dt_net, dt_over_net} for describe() and summary.json."""
+        return {"binding_limit": self.binding_limit, "dt_net": self.dt_net, "dt_over_net": self.dt_over_net}
