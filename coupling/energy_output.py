@@ -76,6 +76,7 @@ class EnergyRows(OutputObserver):
         self.table, self.every = table, every
 
     def open(self, out, sim, saved=None):
+        self._dem = sim.dem
         self.max_err, self.e0, self.scale = 0.0, None, 0.0
         self.dem_e = sim.dem.energy_balance() if sim.dem is not None else None
         self.prev_cols, self.warned = None, []
@@ -96,8 +97,8 @@ class EnergyRows(OutputObserver):
         self.err, self.cols = err, cols
 
     def after_step(self, step, t):
-        if self.sim.dem is not None and (step + 1) % self.every == 0:
-            self.dem_e = self.sim.dem.energy_balance()
+        if self._dem is not None and (step + 1) % self.every == 0:
+            self.dem_e = self._dem.energy_balance()
 
     def state_dict(self):
         return {k: getattr(self, k) for k in self.KEYS}

@@ -111,6 +111,7 @@ class RunLoop:
         if sim.dem is not None:
             rows.insert(0, RockRows(t.rocks, every))
             checks.append(RockChecks(every))
+        # these keep their states at the top level of the loop record (LOOP_RECORD)
         for ob in rows + [balance] + checks:
             ob.open(sim.out, sim, record)
         # the optional outputs (reactions, probes, rock frames, contacts, the registered ones
@@ -145,6 +146,43 @@ class RunLoop:
         self.state.wall = self.wall0 + time.perf_counter() - self.t0
         ckpt.save(self.sim, self._record(), self.tables, self.ck_dir)
 
+    # -- interrupts -----------------------------------------------------------------------
+    def _install_signals(self):
+        import signal
+        import threading
+        if threading.current_thread() is not threading.main_thread():
+            return None
+
+        def handler(signum, frame):
+            self.signalled = signal.Signals(signum).name
+
+        old = {}
+        for sig in (signal.SIGINT, signal.SIGTERM):
+            old[sig] = signal.signal(sig, handler)
+        return old
+
+    def _restore_signals(self, old):
+        import signal
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+    def _interrupted(self, step, t, stop_after):
+        """The reason to stop at this step boundary (a signal or stop_after), or None; the
+        same on every rank (signals are compared every 20 steps under MPI)."""
+        why = None
+        if stop_after is not None and t >= stop_after - 1e-9 * self.sim.dt:
+            why = f"stopped at step {step} (t = {t:.6g} s) as asked (stop_after = {stop_after:g} s)"
+        sig = self.signalled
+        if self.sim.comm.size > 1:
+            if step % 20:
+                return why
+            sig = self.sim.comm.allreduce(1 if sig else 0) and (sig or "signal")
+        if sig and why is None:
+            why = f"interrupted by {sig} at step {step} (t = {t:.6g} s)"
+        if why is not None and self.sim.out is not None:
+            why += f"; continue with --restart {self.sim.out}"
+        return why
+
     # -- the loop -------------------------------------------------------------------------
     def run(self):
         from .output_observer import registered
@@ -160,8 +198,8 @@ class RunLoop:
         structure_half, rocks_half = self.stepper.structure_half, self.stepper.rocks_half
         before, at_output, after = self.before, self.at_output, self.after
         every = self.every
-        sim._signalled = None
-        old_handlers = sim._install_signals() if self.handle_signals else None
+        self.signalled = None
+        old_handlers = self._install_signals() if self.handle_signals else None
         stop = None
         stop_step = None
         start = self.state.step
@@ -174,7 +212,7 @@ class RunLoop:
                 t_n = step * dt
                 if step > start and ck_every and step % ck_every == 0:
                     self.checkpoint(step)
-                why = sim._interrupted(step, t_n, self.stop_after)
+                why = self._interrupted(step, t_n, self.stop_after)
                 if why is not None:
                     self.checkpoint(step)
                     stop, stop_step = why, step
@@ -212,7 +250,7 @@ class RunLoop:
             for ob in self.all:
                 ob.end()
             if old_handlers is not None:
-                sim._restore_signals(old_handlers)
+                self._restore_signals(old_handlers)
         wall = self.wall0 + time.perf_counter() - t0
         return self._finish(stop, stop_step, wall, setup_s)
 

@@ -24,7 +24,9 @@ import time
 
 import numpy as np
 
+from .energy_output import energy_part_names, energy_parts, energy_row
 from .scene import SceneError
+from .steppers import DemAdvance, WeakStepper
 
 
 class RunStopped(RuntimeError):
@@ -32,6 +34,11 @@ class RunStopped(RuntimeError):
 
 
 class Simulation:
+    """The facade of a run. Built from a scene: model (coupling.model.Model) and its parts X,
+    groups, structure, dem, interface, net_set (with an interface); policy (a TimeStepPolicy)
+    and its dt, stable_dt, limits, subcycles, n_steps, dem_dt_recommended, binding_limit,
+    dt_net, dt_over_net; strong (a StrongCoupling, or None for the weak scheme)."""
+
     def __init__(self, scene, out=None, comm=None, allow_code=False):
         """allow_code: the scene may run its code (a [[membrane]] law_file, a gmsh script as
         mesh.file); False refuses such a scene (SceneError), "skip" builds it without running
@@ -51,11 +58,9 @@ class Simulation:
         self.model = m = Model(scene, comm, allow_code)
         self.X, self.groups = m.X, m.groups
         self.structure, self.dem, self.interface = m.structure, m.dem, m.interface
+        self._dem_path = None                       # the DEM-advance path of both schemes
         if m.interface is not None:
             self.net_set = m.net_set
-        self._dem_path = None
-        if m.interface is not None:
-            from .steppers import DemAdvance
             self._dem_path = DemAdvance(m.dem, m.net_set, len(m.interface.nodes))
         self.policy = p = TimeStepPolicy(scene, m)
         self.dt, self.stable_dt, self.limits = p.dt, p.stable_dt, p.limits
@@ -111,7 +116,6 @@ class Simulation:
     # -- energy ---------------------------------------------------------------------------
     def _energy_row(self, e_struct, dem_energy):
         """The six energy.csv columns and the total [J] (coupling.energy_output.energy_row)."""
-        from .energy_output import energy_row
         return energy_row(e_struct, dem_energy)
 
     def energy_part_names(self):
@@ -120,12 +124,10 @@ class Simulation:
         then of `dissipated` (`dissipated_damping`, `rope_friction:<cable>`,
         `plastic_work:<brake>`, `dissipated_contact_normal`, `dissipated_contact_friction`).
         Each group sums to its total (to round-off)."""
-        from .energy_output import energy_part_names
         return energy_part_names(self.structure, self.dem)
 
     def _energy_parts(self, e_struct, dem_energy):
         """The values of `energy_part_names` at this output row [J]."""
-        from .energy_output import energy_parts
         return energy_parts(self.structure, self.dem, e_struct, dem_energy)
 
     # -- dead load ----------------------------------------------------------------------
@@ -259,43 +261,6 @@ class Simulation:
         stem = temp_name(os.path.join(self.out, os.path.splitext(name)[0])) if self.rank == 0 else None
         return self.comm.bcast(stem, root=0) if self.comm.size > 1 else stem
 
-    # -- interrupts -------------------------------------------------------------------
-    def _install_signals(self):
-        import signal
-        import threading
-        if threading.current_thread() is not threading.main_thread():
-            return None
-
-        def handler(signum, frame):
-            self._signalled = signal.Signals(signum).name
-
-        old = {}
-        for sig in (signal.SIGINT, signal.SIGTERM):
-            old[sig] = signal.signal(sig, handler)
-        return old
-
-    def _restore_signals(self, old):
-        import signal
-        for sig, h in old.items():
-            signal.signal(sig, h)
-
-    def _interrupted(self, step, t, stop_after):
-        """The reason to stop at this step boundary (a signal or stop_after), or None; the
-        same on every rank (signals are compared every 20 steps under MPI)."""
-        why = None
-        if stop_after is not None and t >= stop_after - 1e-9 * self.dt:
-            why = f"stopped at step {step} (t = {t:.6g} s) as asked (stop_after = {stop_after:g} s)"
-        sig = self._signalled
-        if self.comm.size > 1:
-            if step % 20:
-                return why
-            sig = self.comm.allreduce(1 if sig else 0) and (sig or "signal")
-        if sig and why is None:
-            why = f"interrupted by {sig} at step {step} (t = {t:.6g} s)"
-        if why is not None and self.out is not None:
-            why += f"; continue with --restart {self.out}"
-        return why
-
     def weak_step(self):
         """One weakly coupled step of dt outside `run` (tests, benchmarks, studies driving the
         loop themselves): structure t_n -> t_n+1 with the interface force of t_n, then the DEM
@@ -310,7 +275,6 @@ class Simulation:
         move linearly in time from x_old, v_old (the nodes of t_n, updated here) and the
         sub-steps' forces are averaged in f_avg (n, 3), then pushed to the structure. With
         nsub = 1 none of the three is used (pass None). (coupling.steppers.WeakStepper)"""
-        from .steppers import WeakStepper
         WeakStepper.advance(self, x_old, v_old, f_avg, dt, nsub)
 
     def destroy(self):

@@ -128,10 +128,10 @@ class StrongStepper(_NodeMemory):
         self._max_residual = sim.scene["coupling"]["max_residual"]
 
     def _step(self, step, t_n):
-        from .simulation import RunStopped
         sim = self.sim
         it, rel = sim.strong.step(sim.dt)
         if not (rel <= self._max_residual):
+            from .simulation import RunStopped
             raise RunStopped(f"strong coupling diverged at step {step} (t = {t_n:.6g} s): relative interface "
                              f"force residual {rel:.3g} after {it} iterations > coupling.max_residual = "
                              f"{self._max_residual:g}; lower time.dt (the contact on the "
@@ -139,4 +139,5 @@ class StrongStepper(_NodeMemory):
 
 
 def make_stepper(sim):
+    """The stepper of sim's coupling scheme (coupling.scheme)."""
     return StrongStepper(sim) if sim.strong is not None else WeakStepper(sim)

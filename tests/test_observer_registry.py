@@ -81,8 +81,9 @@ def test_toy_observer_writes_every_n_steps(tmp_path):
         step, t, y = (open(out / "toy" / name).read().split())
         assert int(step) == k * every
         assert float(t) == int(step) * summary["dt"]
-        # the rocks.csv row of that time, written before the next step: the same state
-        assert float(y) == rows[min(rows, key=lambda r: abs(r - float(t)))]
+        # the rocks.csv row of that time, written before the next step: the same state (the
+        # CSV keeps 10 significant digits)
+        assert f"{float(y):.10g}" == f"{rows[min(rows, key=lambda r: abs(r - float(t)))]:.10g}"
     assert rows[0.0] > rows[max(rows)]                  # the rock moved: the test is not vacuous
 
 
