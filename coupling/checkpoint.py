@@ -56,25 +56,6 @@ RESTART_FREE = {("time", "end"), ("scene", "name"), ("scene", "description"), ("
 RESTART_FREE_TABLES = ("checks",)
 RESTART_FREE_DOC = ("time.end", "scene.name/description", "output.* other than output.interval", "checks.*")
 
-_STRONG = ("_F", "_F_prev", "_omega", "steps", "total_iterations", "max_iterations_used",
-           "max_residual", "not_converged", "dem_time")
-
-
-def _plain(obj):
-    """numpy arrays and scalars of an object's __dict__ (a kernel's warm-start state)."""
-    out = {}
-    for k, v in obj.__dict__.items():
-        if isinstance(v, np.ndarray) or isinstance(v, (bool, int, float, np.generic)):
-            out[k] = v.copy() if isinstance(v, np.ndarray) else v
-    return out
-
-
-def _structure_state(s):
-    return s.state_dict()
-
-
-def _restore_structure(s, d):
-    s.load_state_dict(d)
 
 
 class CheckpointError(ValueError):
@@ -230,17 +211,18 @@ def _read(path):
 
 
 def save(sim, loop, out_tables, directory):
-    """Write DIR/checkpoint.npz (collective; rank 0 writes, atomically)."""
+    """Write DIR/checkpoint.npz (collective; rank 0 writes, atomically). loop: the run loop's
+    record (coupling.run_loop: its own, the stepper's and the observers' state dicts); the
+    structure, the DEM and the strong coupling give their own states."""
     comm = sim.comm
     data = {"ranks": comm.size, "dt": sim.dt, "scene": sim.scene["scene"]["name"],
             "loop": dict(loop), "files": out_tables.marks()}
     if sim.structure is not None:
-        data["structure"] = _structure_state(sim.structure)
+        data["structure"] = sim.structure.state_dict()
     if sim.dem is not None:
         data["dem"] = sim.dem.save_state()
     if sim.strong is not None:
-        data["strong"] = {k: (np.array(getattr(sim.strong, k)) if isinstance(getattr(sim.strong, k), np.ndarray)
-                              else getattr(sim.strong, k)) for k in _STRONG}
+        data["strong"] = sim.strong.state_dict()
     if comm.rank == 0:
         os.makedirs(directory, exist_ok=True)
         arrays = {}
@@ -274,7 +256,7 @@ def load(directory, scene=None):
 
 def restore(sim, data):
     """Put the checkpoint's state into a freshly built Simulation of the same scene; returns
-    the loop dict (collective). A state that does not fit the scene: CheckpointError."""
+    the loop record for the run loop to hand out (collective). A state that does not fit the scene: CheckpointError."""
     try:
         return _restore(sim, data)
     except CheckpointError:
@@ -293,21 +275,14 @@ def _restore(sim, data):
     if (sim.structure is None) != ("structure" not in data) or (sim.dem is None) != ("dem" not in data):
         raise CheckpointError(f"{where}: the checkpoint's components (structure / rocks) differ from the scene's")
     if sim.structure is not None:
-        _restore_structure(sim.structure, data["structure"])
+        sim.structure.load_state_dict(data["structure"])
     if sim.dem is not None:
         sim.dem.restore_state(data["dem"])
-        if sim.interface is not None:
-            x, v = sim.interface.pull()
-            sim.dem.set_triangle_nodes(x, v, sim.net_set)
+        sim.model.sync_net()
     if sim.strong is not None:
         if "strong" not in data:
             raise CheckpointError(f"{where}: the checkpoint ran with the weak coupling scheme")
-        for k, v in data["strong"].items():
-            cur = getattr(sim.strong, k)
-            if isinstance(cur, np.ndarray):
-                cur[...] = v
-            else:
-                setattr(sim.strong, k, v.item() if isinstance(v, np.ndarray) and v.ndim == 0 else v)
+        sim.strong.load_state_dict(data["strong"])
     return dict(data["loop"])
 
 
