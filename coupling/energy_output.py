@@ -32,8 +32,8 @@ def energy_row(e_struct, dem_energy):
 def part_components(structure):
     """(the components with strain energy, those with their own dissipation)."""
     comps = structure.components if structure is not None else []
-    return ([c for c in comps if not getattr(c, "is_load", False)],
-            [c for c in comps if hasattr(c, "dissipated")])
+    return ([c for c in comps if not c.is_load],
+            [c for c in comps if c.dissipation_kind is not None])
 
 
 def energy_part_names(structure, dem):
@@ -44,7 +44,7 @@ def energy_part_names(structure, dem):
         names.append("strain_contacts")
     if structure is not None:
         names.append("dissipated_damping")
-    names += [f"{getattr(c, 'dissipation_kind', 'dissipated')}:{c.name}" for c in diss]
+    names += [f"{c.dissipation_kind}:{c.name}" for c in diss]
     if dem is not None:
         names += ["dissipated_contact_normal", "dissipated_contact_friction"]
     return names

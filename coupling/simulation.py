@@ -89,11 +89,7 @@ class Simulation:
             d["nodes"] = int(len(self.X))
         if self.structure is not None:
             for c in self.structure.components:
-                kind = type(c).__name__
-                count = len(c.cells) if hasattr(c, "cells") else len(c.path)
-                unit = {"Membrane": "triangles", "Truss": "elements", "Brake": "elements",
-                        "FollowerPressure": "triangles"}.get(kind, "path nodes")
-                d["components"].append({"name": c.name, "kind": kind, unit: int(count),
+                d["components"].append({"name": c.name, "kind": type(c).__name__, c.count_unit: int(c.count()),
                                         "stable_dt": self.limits.get(f"structure:{c.name}")})
             d["structure_mass_kg"] = self.structure.total_mass()
         if self.dem is not None:
@@ -156,7 +152,7 @@ class Simulation:
             scale_to = None
             if st["relax_mass_scaling"]:
                 mem = [self.limits[f"structure:{c.name}"] for c in s.components
-                       if getattr(c, "cell_name", None) == "triangle"]
+                       if c.cell_name == "triangle"]
                 scale_to = safety * min(mem) if mem else None
             t0 = time.perf_counter()
             try:

@@ -34,13 +34,9 @@ def member_forces(structure):
     """Rows (component, element, axial force [N]) of every truss and sliding cable."""
     rows = []
     for c in structure.components:
-        if hasattr(c, "axial_force"):
-            N = np.asarray(c.axial_force())
-        elif hasattr(c, "tension"):
-            c.pull_displacement()
-            N = np.asarray(c.tension())
-        else:
+        if not c.reports_axial_force:
             continue
+        N = np.asarray(c.axial_force())
         rows += [(c.name, str(i), float(v)) for i, v in enumerate(N)]
     return rows
 

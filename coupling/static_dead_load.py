@@ -47,7 +47,7 @@ def equilibrium_signature(sim):
 
 
 def _cable_states(s):
-    return {c.name: c.get_state() for c in s.components if hasattr(c, "cable")}
+    return {c.name: c.get_state() for c in s.components if c.static_history() is not None}
 
 
 def _restore(s, u0, cables0):

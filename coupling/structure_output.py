@@ -16,7 +16,7 @@ def force_columns(structure):
     """The components with an axial force column in forces.csv."""
     if structure is None:
         return []
-    return [c.name for c in structure.components if hasattr(c, "axial_force") or hasattr(c, "max_axial_force")]
+    return [c.name for c in structure.components if c.reports_axial_force]
 
 
 class StructureRows(OutputObserver):
@@ -42,7 +42,7 @@ class StructureRows(OutputObserver):
         row = []
         for c in s.components:
             if c.name in peak:
-                f = float(np.max(c.axial_force())) if hasattr(c, "axial_force") else c.max_axial_force()
+                f = c.max_axial_force()
                 peak[c.name] = max(peak[c.name], f)
                 row.append(f)
         if self.force_cols:
@@ -82,7 +82,7 @@ class XdmfFrames(OutputObserver):
     @staticmethod
     def enabled(sim):
         s = sim.structure
-        return s is not None and sim.scene["output"]["xdmf"] and any(hasattr(c, "mesh") for c in s.components)
+        return s is not None and sim.scene["output"]["xdmf"] and any(c.has_mesh for c in s.components)
 
     def __init__(self, restarts, every):
         self.restarts, self.every = restarts, every

@@ -85,10 +85,9 @@ class TimeStepPolicy:
         return int(sub)
 
     def contact_node_dt(self):
-        """Stability of the contact spring between a sphere and the lightest net node:
-        omega^2 = k_max (1/m_rock + 1/m_node), k_max = 2 E* sqrt(R delta_max) at the largest
-        Hertz overlap for the current approach speed (the notes' bound with sum N_i^2 <= 1)."""
-        from dem.hertz_mindlin import effective_young, hertz_max_overlap
+        """The contact step of the lightest free net node: the DEM contact law's two-body
+        estimate (ContactLaw.node_contact_dt) for every rock against the net's material, at
+        the current approach speed and at least each rock's initial overlap with the net [s]."""
         dem, itf = self.model.dem, self.model.interface
         m_node = itf.min_free_node_mass()
         if not math.isfinite(m_node):
@@ -96,22 +95,9 @@ class TimeStepPolicy:
         net_mat = dem.triangle_sets[self.model.net_set].material
         speed = self.impact_speed()
         overlap = self.initial_net_overlap()
-        dt = math.inf
-        from dem.hertz_mindlin import damping_ratio
-        for i, (cl, mat, name) in enumerate(dem.rocks):
-            Es = effective_young(mat, net_mat)
-            R = float(cl.radii.max())
-            # a rock that starts overlapping the net is at least that deep in contact
-            d = max(hertz_max_overlap(R, Es, cl.mass, speed), float(overlap[i]))
-            k = 2.0 * Es * math.sqrt(R * d)
-            omega = math.sqrt(k * (1.0 / cl.mass + 1.0 / m_node))
-            # the contact dashpot c = 2 gamma sqrt(m_rock k) acts on a node far lighter than the
-            # rock: its damping ratio on the node-contact mode is large, and the explicit step
-            # shrinks to (2/omega)(sqrt(1 + xi^2) - xi) (the notes' damped limit)
-            m_eff = 1.0 / (1.0 / cl.mass + 1.0 / m_node)
-            xi = damping_ratio(mat.restitution) * math.sqrt(cl.mass / m_eff)
-            dt = min(dt, 2.0 / omega * (math.sqrt(1.0 + xi * xi) - xi))
-        return dt
+        return min((dem.law.node_contact_dt(mat, net_mat, float(cl.radii.max()), cl.mass, m_node,
+                                            speed, float(overlap[i]))
+                    for i, (cl, mat, _) in enumerate(dem.rocks)), default=math.inf)
 
     def initial_net_overlap(self):
         """Largest initial overlap [m] of each rock's spheres with the net's triangles (0 if
@@ -151,7 +137,7 @@ class TimeStepPolicy:
         self.binding_limit = min(named, key=named.get) if named else "DEM contact step"
         s = self.model.structure
         mem = [self.limits[f"structure:{c.name}"] for c in (s.components if s else [])
-               if getattr(c, "cell_name", None) == "triangle" and f"structure:{c.name}" in self.limits]
+               if c.cell_name == "triangle" and f"structure:{c.name}" in self.limits]
         self.dt_net = min(mem) if mem else None
         self.dt_over_net = self.dt / self.dt_net if self.dt_net else None
 
