@@ -17,6 +17,7 @@ from mpi4py import MPI
 
 sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 from benchmarks._machine import machine, median_ms  # noqa: E402
+from benchmarks.cable_step import benchmark as cable_benchmark  # noqa: E402
 from meshes.flat_net import rectangle, node_at  # noqa: E402
 from structure_fenicsx.membrane import Membrane  # noqa: E402
 from structure_fenicsx.structure import Structure  # noqa: E402
@@ -66,14 +67,7 @@ def main():
     asm_ms = median_ms(bare, a.steps, a.repeats)
     res = {"step_ms": round(step_ms, 4), "assembly_ms": round(asm_ms, 4), "triangles": ntri,
            "ratio": round(step_ms / asm_ms, 3), "setup_s": round(setup_s, 2)}
-    extra = {}
-    try:
-        from structure_fenicsx import sliding_cable
-        if hasattr(sliding_cable, "benchmark"):
-            extra["cable_ms"] = round(float(sliding_cable.benchmark(200)), 4)
-    except ImportError:
-        pass
-    res.update(extra)
+    res["cable_ms"] = round(float(cable_benchmark(200)), 4)
     res["machine"] = machine()
     res["ranks"] = comm.size
     if comm.rank == 0:

@@ -126,7 +126,7 @@ class StaticSolver:
         self.tangents = []
         for c in self.comps:
             if is_cable(c):
-                from .sliding_cable_tangent import CableTangentMatrix
+                from .sliding_cable.tangent import CableTangentMatrix
                 self.tangents.append(CableTangentMatrix(c, st))
             else:
                 self.tangents.append(_UflTangent(c, st))

@@ -7,7 +7,7 @@ import pytest
 
 from structure_fenicsx import static_solver
 from structure_fenicsx.sliding_cable import SlidingCable, SlidingCableComponent
-from structure_fenicsx.sliding_cable_tangent import dense_tangent, finite_difference_tangent
+from structure_fenicsx.sliding_cable.tangent import dense_tangent, finite_difference_tangent
 from structure_fenicsx.structure import Structure
 from structure_fenicsx.truss import Truss
 

@@ -1,6 +1,6 @@
 """Consistent tangent of the sliding cable's internal force (for the static Newton solver).
 
-The cable (`sliding_cable.SlidingCable`, Sautter et al. 2021 eq. 4-8) is split into chains at
+The cable (`element.SlidingCable`, Sautter et al. 2021 eq. 4-8) is split into chains at
 its friction nodes; chain c holds the unstretched length L_c (the friction state, constant
 during one Newton solve) and has the current length l_c = sum_{s in c} l_s. Its axial force
 N_c = A S_c l_c / L_c with S_c = S_pre + E (lam_c^2 - 1)/2, lam_c = l_c / L_c, and
@@ -22,15 +22,15 @@ return mapping) between solves (see static_solver and docs/static.md).
 import numpy as np
 from numba import njit
 
-from . import sliding_cable as _sc
+from .chain import chain_lengths, segment_geometry
 
 
 @njit(cache=True)
 def _dense_tangent(x, seg_chain, Lc, A, E, spre, nocomp, d, ls, lc, K):
     """K (3n, 3n) [N/m] of the path nodes x (n, 3) at chain lengths Lc (overwritten)."""
     n = x.shape[0]
-    _sc._geometry(x, d, ls)
-    _sc._chain_lengths(ls, seg_chain, lc)
+    segment_geometry(x, d, ls)
+    chain_lengths(ls, seg_chain, lc)
     K[:, :] = 0.0
     C = Lc.shape[0]
     g = np.zeros(3 * n)
