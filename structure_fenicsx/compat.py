@@ -1,8 +1,11 @@
-"""The few dolfinx calls that differ between versions live here (Debian 12 ships 0.5.2).
+"""The dolfinx, UFL and PETSc calls that differ between versions live here (Debian 12 ships
+dolfinx 0.5.2, UFL 2022.2, petsc4py 3.18).
 
 Everything else in the package uses the stable public API (``fem.form``, ``fem.Function``,
 ``fem.assemble_vector(array, form)``, ``fem.assemble_scalar``); the per-step force assembly
-goes through `PackedVectorForm` (dolfinx's C++ assembler with pre-packed data).
+goes through `PackedVectorForm` (dolfinx's C++ assembler, `dolfinx.cpp`, with pre-packed
+data). Nothing is patched on import: the one UFL patch, `enable_reference_value_pullback`,
+is applied by `reference_grad`, the only maker of the expressions that need it.
 """
 import logging
 
@@ -14,7 +17,13 @@ from dolfinx import fem
 from dolfinx import mesh as dmesh
 from numba import njit
 
-DOLFINX_VERSION = tuple(int(p) for p in dolfinx.__version__.split(".")[:2])
+
+def _version(text):
+    return tuple(int(p) for p in text.split(".")[:2])
+
+
+DOLFINX_VERSION = _version(dolfinx.__version__)
+UFL_VERSION = _version(ufl.__version__)
 
 # FFCx 0.5 calls logging.basicConfig() and compiles with cffi verbose=True, whose distutils
 # log raises the root logger to INFO at every JIT compile ("running build_ext" ...). Drop those
@@ -70,14 +79,18 @@ def num_local_cells(mesh):
     return imap.size_local + imap.num_ghosts
 
 
-# UFL 2022.2 maps every form argument f to ReferenceValue(f) when it applies pullbacks, also
-# inside a ReferenceValue the form already holds, which then fails ("Can only take reference
-# value of form arguments"). Leaving an explicit ReferenceValue as it is lets a form use the
-# reference gradient `reference_grad`; forms without ReferenceValue are unaffected.
-from ufl.algorithms import apply_function_pullbacks as _afp  # noqa: E402
+def enable_reference_value_pullback():
+    """Let forms hold an explicit ReferenceValue (idempotent; called by `reference_grad`).
 
-if not hasattr(_afp.FunctionPullbackApplier, "reference_value"):
-    _afp.FunctionPullbackApplier.reference_value = lambda self, o: o
+    UFL's pullback pass (the MultiFunction `FunctionPullbackApplier` of UFL 2022.2) maps every
+    form argument f to ReferenceValue(f), also inside a ReferenceValue the form already holds,
+    which then fails ("Can only take reference value of form arguments"). A handler that
+    leaves a ReferenceValue as it is fixes that; forms without ReferenceValue are unaffected.
+    The gate is the version's own: applied only where the applier has no such handler."""
+    from ufl.algorithms import apply_function_pullbacks as afp
+    applier = afp.FunctionPullbackApplier
+    if not hasattr(applier, "reference_value"):
+        applier.reference_value = lambda self, o: o
 
 
 def reference_grad(f):
@@ -85,7 +98,47 @@ def reference_grad(f):
     reference cell coordinates: shape (value size, reference dim). grad(f) J = this.
     Not differentiable by `ufl.derivative` (UFL has no Gateaux rule for ReferenceValue):
     write variations by hand with the test function's `reference_grad`."""
+    enable_reference_value_pullback()
     return ufl.classes.ReferenceGrad(ufl.classes.ReferenceValue(f))
+
+
+def evaluate_literal(expr):
+    """The value of a UFL expression of literals only (no form arguments), as a UFL literal
+    tree: algebra lowered and derivatives applied (UFL's internal passes, whose module paths
+    are UFL 2022.2's); float() of a scalar result is its number."""
+    from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
+    from ufl.algorithms.apply_derivatives import apply_derivatives
+    return apply_derivatives(apply_algebra_lowering(expr))
+
+
+def cellwise_scalar_space(mesh):
+    """DG0 scalar space (one value per cell) on a mesh."""
+    return fem.FunctionSpace(mesh, ("DG", 0))
+
+
+def cell_dof(V, cell):
+    """The first dof of a local cell in a space's dofmap (its only one for DG0)."""
+    return V.dofmap.cell_dofs(cell)[0]
+
+
+def mesh_xpath(k):
+    """XPath of the k-th mesh (1-based, in the order of `write_mesh`) of an XDMF file as
+    dolfinx writes it; `XDMFFile.write_function` points a function's grid at the mesh under
+    this path (its default: the first mesh)."""
+    return f"/Xdmf/Domain/Grid[@GridType='Uniform'][{int(k)}]"
+
+
+def write_function_on_mesh(xdmf_file, u, t, k):
+    """Write u at time t [s] into an open `XDMFFile`, its grid pointing at the k-th mesh."""
+    xdmf_file.write_function(u, t, mesh_xpath(k))
+
+
+def set_snes_linesearch_type(snes, prefix, kind):
+    """Line-search type of a SNES with options prefix ``prefix`` (e.g. "l2", "bt"), taken at
+    the next ``snes.setFromOptions()``; petsc4py 3.18 has no SNES.getLineSearch, so the
+    option is set in the options database."""
+    from petsc4py import PETSc
+    PETSc.Options()[prefix + "snes_linesearch_type"] = kind
 
 
 def cell_coordinates(mesh, nper):

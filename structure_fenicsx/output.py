@@ -1,9 +1,9 @@
 """XDMF output of the structure's displacement for ParaView: one file, one grid per component."""
 import os
-import re
-import time
 
 from dolfinx.io import XDMFFile
+
+from . import compat
 
 
 class XdmfWriter:
@@ -11,6 +11,8 @@ class XdmfWriter:
 
     Open with `XdmfWriter(structure, "out/structure.xdmf")`; data go to the matching .h5.
     dolfinx rewrites the file after each write, so a run that stops keeps what was written.
+    Each component's time series points at its own mesh (`compat.write_function_on_mesh`; by
+    default dolfinx points every function at the first mesh of the file).
 
     tmp_stem (the same on every rank): the pair is written as `tmp_stem.xdmf` / `.h5` while
     open and renamed to the final names at `close` (h5 first, then the XDMF with its data
@@ -19,16 +21,10 @@ class XdmfWriter:
     rather than written in one piece; a process killed outright leaves the pair under the
     hidden temporary names (its frames are readable there), never under the final ones.
 
-    dolfinx 0.5.2 points every function grid at the FIRST mesh of the file
-    (`Grid[@GridType='Uniform'][1]`); with several meshes in one file we repoint each
-    component's time series at its own mesh. The file grows with every write, so the repoint
-    runs at most every `repoint_interval` seconds of wall time and always at `close` (a run
-    killed outright may leave the last few seconds' grids pointing at the first mesh).
+    repoint_interval is accepted and unused: the grids are written pointing at their meshes.
     """
 
-    def __init__(self, structure, path, repoint_interval=5.0, tmp_stem=None):
-        self.repoint_interval = float(repoint_interval)
-        self._last_repoint = -float("inf")
+    def __init__(self, structure, path, repoint_interval=None, tmp_stem=None):
         self.final = str(path)
         self.path = str(path) if tmp_stem is None else str(tmp_stem) + ".xdmf"
         self.comm = structure.comm
@@ -38,48 +34,29 @@ class XdmfWriter:
             self.file.write_mesh(c.mesh)
 
     def write(self, t):
-        for c in self.components:
+        for k, c in enumerate(self.components, start=1):
             c.pull_displacement()
-            self.file.write_function(c.u, t)
-        if len(self.components) > 1:
-            now = self.comm.bcast(time.monotonic() if self.comm.rank == 0 else None, root=0)
-            if now - self._last_repoint >= self.repoint_interval:
-                self.comm.Barrier()
-                if self.comm.rank == 0:
-                    self._repoint()
-                self.comm.Barrier()
-                self._last_repoint = now
+            compat.write_function_on_mesh(self.file, c.u, t, k)
 
-    def _repoint(self, rename_h5=None):
-        """Point each function grid at its own mesh; rename_h5 (old, new): also point the
-        data references at another h5 file name."""
-        index = {c.u.name: k for k, c in enumerate(self.components, start=1)}
-        coll = re.compile(r'<Grid Name="([^"]+)" GridType="Collection"')
+    def _point_data_at(self, h5_old, h5_new):
+        """Point the XDMF file's data references at the h5 file h5_new instead of h5_old."""
         with open(self.path) as f:
             lines = f.readlines()
-        current = None
         for i, line in enumerate(lines):
-            m = coll.search(line) if len(self.components) > 1 else None
-            if m:
-                current = index.get(m.group(1))
-            elif current is not None and "xpointer" in line:
-                lines[i] = re.sub(r"\[@GridType='Uniform'\]\[\d+\]", f"[@GridType='Uniform'][{current}]", line)
-            if rename_h5 is not None and rename_h5[0] in lines[i]:
-                lines[i] = lines[i].replace(f">{rename_h5[0]}:", f">{rename_h5[1]}:")
+            if h5_old in line:
+                lines[i] = line.replace(f">{h5_old}:", f">{h5_new}:")
         with open(self.path, "w") as f:
             f.writelines(lines)
 
     def close(self):
         self.file.close()
         if self.path == self.final:
-            if len(self.components) > 1 and self.comm.rank == 0:
-                self._repoint()
             return
         self.comm.Barrier()
         if self.comm.rank == 0:
             h5_tmp = os.path.splitext(self.path)[0] + ".h5"
             h5 = os.path.splitext(self.final)[0] + ".h5"
-            self._repoint((os.path.basename(h5_tmp), os.path.basename(h5)))
+            self._point_data_at(os.path.basename(h5_tmp), os.path.basename(h5))
             os.replace(h5_tmp, h5)
             os.replace(self.path, self.final)
         self.comm.Barrier()
