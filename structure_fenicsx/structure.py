@@ -68,9 +68,6 @@ class Structure:
     # -- building -------------------------------------------------------------------------
     def add(self, component):
         """Add a component (a `component.Component`); returns it."""
-        if not isinstance(component, Component):
-            from .cable_interface import adopt          # transitional (cable_interface doc)
-            component = adopt(component)
         check_component(component)
         names = {c.name for c in self.components}
         if component.name in names:
