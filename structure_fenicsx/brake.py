@@ -89,11 +89,11 @@ class Brake(Truss):
         Ft = stretched_tangent(u, mesh)
         lam = ufl.sqrt(ufl.dot(Ft, Ft)) if rs is None else ufl.sqrt(ufl.dot(Ft, Ft)) / rs
         self._lam_expr = lam
-        V0 = fem.FunctionSpace(mesh, ("DG", 0))
+        V0 = compat.cellwise_scalar_space(mesh)
         self.ep = fem.Function(V0, name=f"{self.name}_plastic_strain")
         nc = compat.num_local_cells(mesh)
         self._nc_owned = mesh.topology.index_map(1).size_local
-        self._cell_dof = np.asarray([V0.dofmap.cell_dofs(c)[0] for c in range(nc)], dtype=np.int64)
+        self._cell_dof = np.asarray([compat.cell_dof(V0, c) for c in range(nc)], dtype=np.int64)
         self._alpha = np.zeros(nc)
         self._back = np.zeros(nc)
         self._ep = np.zeros(nc)

@@ -197,8 +197,7 @@ class MaterialLaw:
     def evaluate(self, p, strain, order=1):
         """Numeric stress (order 1) or tangent (order 2) of the law alone at one strain
         (Voigt 3-vector for a membrane, float for a truss), by evaluating the UFL."""
-        from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
-        from ufl.algorithms.apply_derivatives import apply_derivatives
+        from .compat import evaluate_literal
         c = self.literal_constants(p)
         if self.kind == "membrane":
             var = ufl.variable(ufl.as_vector([float(x) for x in strain]))
@@ -206,7 +205,7 @@ class MaterialLaw:
             var = ufl.variable(ufl.as_ufl(float(strain)))
         S, _ = self.stress_ufl(var, c)
         expr = S if order == 1 else ufl.diff(S, var)
-        expr = apply_derivatives(apply_algebra_lowering(expr))
+        expr = evaluate_literal(expr)
         if self.kind == "truss":
             return float(expr)
         if order == 1:

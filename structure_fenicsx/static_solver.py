@@ -33,6 +33,7 @@ from petsc4py import PETSc
 from dolfinx import fem
 import dolfinx.fem.petsc  # noqa: F401  (assemble_matrix, create_matrix)
 
+from . import compat
 from .component import Component
 from .dynamic_relaxation import residual_max
 
@@ -244,7 +245,7 @@ class StaticSolver:
         its = 0
         self.converged_reason = 0
         for ls in tries:
-            PETSc.Options()[self._prefix + "snes_linesearch_type"] = ls   # petsc4py 3.18: no getLineSearch
+            compat.set_snes_linesearch_type(self.snes, self._prefix, ls)
             self.snes.setFromOptions()
             self.snes.setConvergenceTest(self._converged)
             self.x.getArray()[:] = u0

@@ -16,7 +16,7 @@ import numpy as np
 from mpi4py import MPI
 
 from .central_difference import cd_update
-from .component import Component, check as check_component
+from .component import check as check_component
 from .nodal_state import NodalState
 
 

@@ -177,11 +177,10 @@ class Truss(FemComponent):
         for _ in range(80):                                     # bisection to round-off
             mid = 0.5 * (lo + hi)
             lo, hi = (mid, hi) if stress(mid) <= 0.0 else (lo, mid)
-        from ufl.algorithms.apply_algebra_lowering import apply_algebra_lowering
-        from ufl.algorithms.apply_derivatives import apply_derivatives
+        from .compat import evaluate_literal
         c = law.literal_constants(p)
         psi = law.psi(ufl.as_ufl(hi + ei), c)
-        return Sp * hi + float(apply_derivatives(apply_algebra_lowering(psi)))
+        return Sp * hi + float(evaluate_literal(psi))
 
     def strain_energy(self):
         """Stored strain energy [J] (NaN for a law given by a stress function only)."""
