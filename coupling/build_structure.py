@@ -188,7 +188,7 @@ def finalize_error(scene, message):
     """`KEY: problem` for an error of Structure.finalize, whose message starts with the
     component's name: the key of that component's entry."""
     first = message.splitlines()[0] if message else "cannot build the structure"
-    for sec in ("membrane", "truss", "sliding_cable"):
+    for sec in ("membrane", "truss", "sliding_cable", "component"):
         for i, c in enumerate(scene[sec]):
             if first.startswith(f"{c['name']}: "):
                 return f"{_component_key(f'[[{sec}]] {i}', first)}: {first[len(c['name']) + 2:]}"
@@ -232,6 +232,11 @@ def build_structure(scene, X, groups, comm, allow_code=False):
             s.add(SlidingCableComponent(path, E=c["E"], A=c["A"], density=c["density"], prestress=c["prestress"],
                                         friction=c["friction"], no_compression=c["no_compression"], name=c["name"],
                                         **cable_options(c)))
+        for i, c in enumerate(scene["component"]):
+            where = f"[[component]] {i}"
+            nodes = select_nodes(scene, groups, N, c, where)
+            used[nodes] = True
+            s.add(scene_component(scene, c, nodes, where))
         add_surface_loads(scene, groups, s)
         for i, sup in enumerate(scene["support"]):
             where = f"[[support]] {i}"
@@ -250,6 +255,34 @@ def build_structure(scene, X, groups, comm, allow_code=False):
     except ValueError as e:
         raise SceneError(f"{fname}: {_component_key(where, str(e))}: {str(e).splitlines()[0]}") from None
     return s, used
+
+
+def scene_component(scene, entry, nodes, where):
+    """A [[component]] entry built by its registered kind: factory(nodes, name=name, **params)
+    (structure_fenicsx.component); the factory's ValueError or TypeError is the entry's
+    params' problem, a result that is not a Component its kind's."""
+    from structure_fenicsx import component
+    fname = scene["_file"]
+    try:
+        factory = component.kind(entry["kind"])
+    except ValueError as e:
+        raise SceneError(f"{fname}: {where}.kind: {e}") from None
+    try:
+        built = factory(nodes, name=entry["name"], **(entry["params"] or {}))
+    except (ValueError, TypeError) as e:
+        raise SceneError(f"{fname}: {where}.params: {_first_line(e)}") from None
+    try:
+        component.check(built)
+    except TypeError as e:
+        raise SceneError(f"{fname}: {where}.kind: {entry['kind']!r} built {_first_line(e)}") from None
+    if built.name != entry["name"]:
+        raise SceneError(f"{fname}: {where}.kind: {entry['kind']!r} built a component named {built.name!r}, "
+                         f"not {entry['name']!r} (a kind's factory takes name=)")
+    return built
+
+
+def _first_line(e):
+    return str(e).splitlines()[0] if str(e) else type(e).__name__
 
 
 def check_initial_state(scene, structure):

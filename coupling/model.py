@@ -23,7 +23,7 @@ class Model:
         self.dem = None
         self.interface = None
         self.net_set = None
-        if scene["membrane"] or scene["truss"] or scene["sliding_cable"]:
+        if scene["membrane"] or scene["truss"] or scene["sliding_cable"] or scene["component"]:
             self._build_structure(comm, allow_code)
         if scene["rock"] or scene["wall"]:
             if not scene["rock"]:

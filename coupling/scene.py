@@ -9,9 +9,10 @@ types are errors. `schema_markdown()` renders this schema as the reference table
 Sections
 - `[scene]`, `[time]`, `[gravity]`, `[output]`, `[coupling]`, `[dem]`, `[structure]`: tables.
 - `[mesh]`: the structure's nodes and cells (a generator or a gmsh file) with named groups.
-- `[[membrane]]`, `[[truss]]`, `[[sliding_cable]]`, `[[pressure]]`, `[[line_load]]`,
-  `[[support]]`, `[[point_mass]]`, `[[point_load]]`, `[[rock]]`, `[[wall]]`: arrays of
-  tables, any number (zero included).
+- `[[membrane]]`, `[[truss]]`, `[[sliding_cable]]`, `[[component]]`, `[[pressure]]`,
+  `[[line_load]]`, `[[support]]`, `[[point_mass]]`, `[[point_load]]`, `[[rock]]`, `[[wall]]`:
+  arrays of tables, any number (zero included). `[[component]]` builds a component kind
+  registered with `structure_fenicsx.component.register_kind` by name (coupling.build_structure).
 """
 import math
 import os
@@ -314,6 +315,13 @@ ARRAYS = {
         "friction_rule": Key("str", "bisector", "-", "normal force of the friction law at a node: \"bisector\" (the resultant's component along the angle bisector; capstan limit exp(mu phi)) or \"resultant\" (the paper's literal |N_a e_a - N_b e_b|; limit exp(mu phi / sqrt(1 - mu^2)))",
                              choices=("bisector", "resultant")),
     },
+    "component": {
+        "kind": Key("str", REQUIRED, "-", "a structural component kind registered with structure_fenicsx.component.register_kind (built as factory(nodes, name=name, **params)); an unknown kind is an error listing the known ones; the built-in kinds with their own table (membrane, truss, brake, follower_pressure, sliding_cable) are refused here"),
+        "name": Key("str", None, "-", "component name (default: <kind><i>)"),
+        "group": Key("str", None, "-", "a node or cell group of [mesh]: the component's nodes are those of its cells, in increasing id"),
+        "nodes": Key("ints", None, "-", "explicit node ids of [mesh], in the order the kind takes them (instead of group)", Range(0, None, signed=True)),
+        "params": Key("params", None, "SI", "the kind's keyword arguments, e.g. { k = 400.0, rest_length = 1.0 } (units as the kind documents)", Range(None, 1e15)),
+    },
     "pressure": {
         "group": Key("str", REQUIRED, "-", "triangle group of [mesh] (the triangles of a [[membrane]])"),
         "pressure": Key("float", REQUIRED, "Pa", "pressure: force per area along the normal (or along direction)", Range(None, STRESS_MAX)),
@@ -480,6 +488,11 @@ def _fill(where, schema, given, fname):
     return out
 
 
+# component kinds built from their own tables, not from [[component]]
+OWN_TABLE = {"membrane": "[[membrane]]", "truss": "[[truss]]", "brake": "[[truss]] with law = \"brake\"",
+             "follower_pressure": "[[pressure]] with follower = true", "sliding_cable": "[[sliding_cable]]"}
+
+
 def _cross_checks(sc, fname):
     def need_one(where, d, a, b):
         if (d.get(a) is None) == (d.get(b) is None):
@@ -496,8 +509,13 @@ def _cross_checks(sc, fname):
     for sec in ("support", "point_mass", "point_load"):
         for i, s in enumerate(sc[sec]):
             need_one(f"[[{sec}]] {i}", s, "group", "nodes")
-    for i, s in enumerate(sc["sliding_cable"]):
-        need_one(f"[[sliding_cable]] {i}", s, "group", "nodes")
+    for sec in ("sliding_cable", "component"):
+        for i, s in enumerate(sc[sec]):
+            need_one(f"[[{sec}]] {i}", s, "group", "nodes")
+    for i, c in enumerate(sc["component"]):
+        if c["kind"] in OWN_TABLE:
+            raise SceneError(f"{fname}: [[component]] {i}.kind: {c['kind']!r} has its own table: use "
+                             f"{OWN_TABLE[c['kind']]}")
     for i, p in enumerate(sc["probe"]):
         if sum(p.get(k) is not None for k in ("nodes", "group", "point")) != 1:
             raise SceneError(f"{fname}: [[probe]] {i}: give exactly one of 'nodes', 'group' and 'point'")
@@ -517,7 +535,7 @@ def _cross_checks(sc, fname):
     for i, w in enumerate(sc["wall"]):
         if w["type"] == "triangles" and not w.get("group"):
             raise SceneError(f"{fname}: [[wall]] {i}.group: a triangle wall needs a group of [mesh]")
-    structural = sc["membrane"] or sc["truss"] or sc["sliding_cable"]
+    structural = sc["membrane"] or sc["truss"] or sc["sliding_cable"] or sc["component"]
     if structural and sc["mesh"] is None:
         raise SceneError(f"{fname}: [mesh]: the scene declares structural components but no [mesh]")
     if sc["mesh"] is not None and sc["mesh"]["generator"] == "barrier" and sc["barrier"] is None:
@@ -527,11 +545,13 @@ def _cross_checks(sc, fname):
     if sc["mesh"] is not None and sc["mesh"]["generator"] == "file" and not sc["mesh"]["file"]:
         raise SceneError(f"{fname}: [mesh].file: generator = \"file\" needs a file")
     if not structural and not sc["rock"]:
-        raise SceneError(f"{fname}: the scene declares nothing to simulate (no rock, membrane, truss or sliding_cable)")
+        raise SceneError(f"{fname}: the scene declares nothing to simulate (no rock, membrane, truss, sliding_cable "
+                         f"or component)")
     names = set()
-    for sec in ("membrane", "truss", "sliding_cable"):
+    for sec in ("membrane", "truss", "sliding_cable", "component"):
         for i, c in enumerate(sc[sec]):
-            c["name"] = c["name"] or f"{'cable' if sec == 'sliding_cable' else sec}{i}"
+            stem = {"sliding_cable": "cable", "component": c.get("kind")}.get(sec, sec)
+            c["name"] = c["name"] or f"{stem}{i}"
             if c["name"] in names:
                 raise SceneError(f"{fname}: [[{sec}]] {i}.name: {c['name']!r} is used twice")
             names.add(c["name"])

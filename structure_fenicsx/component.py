@@ -59,6 +59,15 @@ capability, and the methods it names exist exactly when it is set (`Structure.ad
 
 Kinds: `register_kind(name, factory)` makes a component kind known by name (e.g. for a scene
 builder); `kind(name)` returns its factory and refuses an unknown name listing the known ones.
+A kind built from a scene's `[[component]]` entry is called as
+
+    factory(nodes, name=name, **params)
+
+nodes: the entry's global node ids (1-d int64 array, in the order given, or the sorted nodes
+of its group), name: the entry's name, params: its `params` table (floats and strings). The
+factory returns a Component named `name`; it raises ValueError or TypeError for parameters
+it refuses (the scene reports the message as the entry's params error). The built-in kinds
+(membrane, truss, brake, follower_pressure, sliding_cable) take their own scene tables.
 """
 import numpy as np
 
