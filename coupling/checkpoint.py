@@ -3,16 +3,16 @@
 `DIR/checkpoint.npz` holds everything a step changes, taken at a step boundary (the start of
 step n, before that step's output rows):
 
-- the structure: displacement, half-step velocity, the previous half-step velocity, v_n,
-  the interface force `state.f_ext`, `_started`, time, step count, the energy accumulators
-  (damping dissipation, load and interface work and their half-step tails), every
-  component's internal state (`get_state`, and for a sliding cable the kernel's warm-start
-  arrays, so the return mapping repeats bit for bit);
-- the DEM: `DemSystem.save_state()` (rock arrays, forces, contact histories, counters);
-- strong coupling: the last two interface forces, the Aitken factor, the counters;
-- the loop: the step, x_old/v_old, the energy bookkeeping (e0, scale, max_err, the last DEM
-  energy row, the previous output row), peak forces, max_u, the wall time so far, the dead
-  load info;
+- the structure: `Structure.state_dict()` (displacement, half-step velocities, v_n, the
+  interface force, time, step count, the energy accumulators, and every component's
+  `Component.state_dict()`: its internal state and, for a sliding cable, the kernel's
+  warm-start arrays, so the return mapping repeats bit for bit);
+- the DEM: `DemSystem.state_dict()` (rock arrays, forces, contact histories, counters);
+- strong coupling: `StrongCoupling.state_dict()` (the last two interface forces, the Aitken
+  factor, the counters);
+- the loop (coupling.run_loop.LOOP_RECORD): the loop state (step, wall time so far, dead-load
+  info, restarts), the stepper's x_old/v_old, and each observer's `state_dict()` (the energy
+  bookkeeping, peak forces, max_u, the tables' marks);
 - the CSV tables' byte sizes and the SHA-256 of those bytes: on restart each table must
   start with exactly those bytes (else the folder holds another run's outputs: refused); it
   is cut back to that size and appended to, so rows written after the checkpoint (by a run

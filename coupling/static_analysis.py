@@ -57,7 +57,7 @@ def run_static(scene, out, log=print, allow_code=False, overwrite=False):
         s = sim.structure
         if s is None:
             raise SceneError(f"{scene['_file']}: static analysis needs a structure "
-                             "([[membrane]], [[truss]] or [[sliding_cable]])")
+                             "([[membrane]], [[truss]], [[sliding_cable]] or [[component]])")
         st = scene["structure"]
         if st["initial_state"]:
             from .scene import resolve_path
