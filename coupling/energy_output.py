@@ -118,7 +118,7 @@ class BalanceCheck(OutputObserver):
         self.energy = energy
 
     def at_output(self, t, step):
-        from .simulation import RunStopped
+        from .run_stopped import RunStopped
         e = self.energy
         stop = None
         try:
@@ -131,7 +131,7 @@ class BalanceCheck(OutputObserver):
 
 def check_balance(sim, err, cols, prev, step, t, warned):
     """Warn once past checks.balance_warn (rank 0, stderr), RunStopped past balance_stop."""
-    from .simulation import RunStopped
+    from .run_stopped import RunStopped
     ch = sim.scene["checks"]
     if abs(err) < ch["balance_warn"] or prev is None:
         return

@@ -108,28 +108,3 @@ def registered(names, where):
         out.append(OBSERVERS[n])
     return out
 
-
-def make_observers(sim, saved=None, names=()):
-    """The optional observers the scene enables and the registered ones named, opened
-    (collective), in the order they run: the force filter last (it reads the finished CSV
-    files of the others). saved: {name: state} from a checkpoint's loop record, or None."""
-    from .reactions_output import ReactionsOutput
-    from .probes import ProbesOutput
-    from .rock_vtk import RockFrames
-    from .contacts_output import ContactsOutput
-    from .signal_filter import FilteredForces
-    extra = registered(names, sim.scene["_file"])
-    saved = saved or {}
-    obs = []
-    for cls in (ReactionsOutput, ProbesOutput, RockFrames, ContactsOutput):
-        if cls.enabled(sim):
-            obs.append(cls)
-    obs += extra
-    if FilteredForces.enabled(sim):
-        obs.append(FilteredForces)
-    opened = []
-    for cls in obs:
-        ob = cls()
-        ob.open(sim.out, sim, saved.get(cls.name))
-        opened.append(ob)
-    return opened

@@ -43,7 +43,7 @@ class RockChecks(OutputObserver):
 
 
 def check_rocks(sim, step, t):
-    from .simulation import RunStopped
+    from .run_stopped import RunStopped
     dem = sim.dem
     vmax = sim.scene["checks"]["max_speed"]
     for i, (_, _, name) in enumerate(dem.rocks):

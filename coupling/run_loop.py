@@ -94,7 +94,6 @@ class RunLoop:
     def _observers(self, record):
         """The observers in the order they run (see the module docstring), opened."""
         from .energy_output import BalanceCheck, EnergyRows
-        from .output_observer import make_observers
         from .progress import ProgressBar
         from .rock_output import RockChecks, RockRows
         from .structure_output import StructureRows, XdmfFrames
@@ -186,7 +185,7 @@ class RunLoop:
     # -- the loop -------------------------------------------------------------------------
     def run(self):
         from .output_observer import registered
-        from .simulation import RunStopped
+        from .run_stopped import RunStopped
         sim, sc = self.sim, self.sim.scene
         registered(self.names, sc["_file"])            # an unknown name: refused before any work
         dt = sim.dt
@@ -282,7 +281,33 @@ class RunLoop:
             from .plots import make_plots
             make_plots(sim.out, sc["gravity"]["vector"])
         if stop is not None:
-            from .simulation import RunStopped
+            from .run_stopped import RunStopped
             raise RunStopped(stop)
         return summary
 
+
+def make_observers(sim, saved=None, names=()):
+    """The optional observers the scene enables and the registered ones named, opened
+    (collective), in the order they run: the force filter last (it reads the finished CSV
+    files of the others). saved: {name: state} from a checkpoint's loop record, or None."""
+    from .reactions_output import ReactionsOutput
+    from .probes import ProbesOutput
+    from .rock_vtk import RockFrames
+    from .contacts_output import ContactsOutput
+    from .signal_filter import FilteredForces
+    from .output_observer import registered
+    extra = registered(names, sim.scene["_file"])
+    saved = saved or {}
+    obs = []
+    for cls in (ReactionsOutput, ProbesOutput, RockFrames, ContactsOutput):
+        if cls.enabled(sim):
+            obs.append(cls)
+    obs += extra
+    if FilteredForces.enabled(sim):
+        obs.append(FilteredForces)
+    opened = []
+    for cls in obs:
+        ob = cls()
+        ob.open(sim.out, sim, saved.get(cls.name))
+        opened.append(ob)
+    return opened

@@ -25,12 +25,11 @@ import time
 import numpy as np
 
 from .energy_output import energy_part_names, energy_parts, energy_row
+from .run_stopped import RunStopped  # noqa: F401  (public: coupling.simulation.RunStopped)
 from .scene import SceneError
 from .steppers import DemAdvance, WeakStepper
 
 
-class RunStopped(RuntimeError):
-    """A blow-up or an energy-balance failure; the message says where and why."""
 
 
 class Simulation:

@@ -62,7 +62,7 @@ def static_dead_load(sim):
     """Run the static dead load on sim.structure; returns the info dict, or None when
     dead_load = "auto" falls back to relaxation."""
     from structure_fenicsx import static_solver
-    from .simulation import RunStopped
+    from .run_stopped import RunStopped
     sc, s = sim.scene, sim.structure
     st = sc["structure"]
     mode = st["dead_load"]

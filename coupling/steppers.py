@@ -131,7 +131,7 @@ class StrongStepper(_NodeMemory):
         sim = self.sim
         it, rel = sim.strong.step(sim.dt)
         if not (rel <= self._max_residual):
-            from .simulation import RunStopped
+            from .run_stopped import RunStopped
             raise RunStopped(f"strong coupling diverged at step {step} (t = {t_n:.6g} s): relative interface "
                              f"force residual {rel:.3g} after {it} iterations > coupling.max_residual = "
                              f"{self._max_residual:g}; lower time.dt (the contact on the "

@@ -57,7 +57,7 @@ class StructureRows(OutputObserver):
 
 def check_structure(sim, U, s, step, t):
     """RunStopped for a non-finite displacement or a node faster than checks.max_speed."""
-    from .simulation import RunStopped
+    from .run_stopped import RunStopped
     bad = ~np.isfinite(U).all(axis=1)
     if bad.any():
         node = int(np.nonzero(bad)[0][0])
