@@ -20,11 +20,9 @@ class XdmfWriter:
     The h5 is streamed (dolfinx appends to it at every write), which is why it is renamed
     rather than written in one piece; a process killed outright leaves the pair under the
     hidden temporary names (its frames are readable there), never under the final ones.
-
-    repoint_interval is accepted and unused: the grids are written pointing at their meshes.
     """
 
-    def __init__(self, structure, path, repoint_interval=None, tmp_stem=None):
+    def __init__(self, structure, path, tmp_stem=None):
         self.final = str(path)
         self.path = str(path) if tmp_stem is None else str(tmp_stem) + ".xdmf"
         self.comm = structure.comm

@@ -1,5 +1,6 @@
 """XDMF output with several meshes: every time step of a component points at its own mesh
-(dolfinx 0.5.2 points them all at the first one), also when the repoint is throttled."""
+(dolfinx 0.5.2's write_function points them all at the first one unless given the mesh's
+XPath)."""
 import re
 
 import numpy as np
@@ -36,7 +37,7 @@ def test_each_component_points_at_its_own_mesh(tmp_path):
     s.fix(edge)
     s.finalize()
     path = str(tmp_path / "structure.xdmf")
-    w = XdmfWriter(s, path, repoint_interval=1e9)   # only the first write and close repoint
+    w = XdmfWriter(s, path)
     for t in (0.0, 0.1, 0.2):
         w.write(t)
     w.close()
