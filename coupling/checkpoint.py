@@ -18,8 +18,8 @@ step n, before that step's output rows):
   is cut back to that size and appended to, so rows written after the checkpoint (by a run
   killed later) are not duplicated;
 - `scene_hash`: a SHA-256 of the resolved scene without the keys a restart may change
-  (RESTART_FREE) and of the contents of the files it reads (mesh, law files, initial
-  state), with one digest per key (`scene_keys`); a restart of another scene is refused
+  (RESTART_FREE) and of the contents of the files it reads (mesh, law files, extension
+  files, initial state), with one digest per key (`scene_keys`); a restart of another scene is refused
   with a line naming the keys that differ.
 
 Format (VERSION 3): one uncompressed .npz read with allow_pickle=False, so loading cannot
@@ -49,12 +49,15 @@ from .outputs import CsvTable, RunOutputs
 FILE = "checkpoint.npz"
 FORMAT = "rockfall-checkpoint"
 VERSION = 3
-# keys a restart may change: the end time, names, outputs other than the row interval, the run checks
+# keys a restart may change: the end time, names, outputs other than the row interval and the
+# observers (an observer's state is in the checkpoint: one added at a restart would start from
+# nothing, one removed would drop its state), the run checks
 RESTART_FREE = {("time", "end"), ("scene", "name"), ("scene", "description"), ("output", "xdmf"),
                 ("output", "xdmf_interval"), ("output", "plots"), ("output", "progress"),
                 ("output", "checkpoint_interval")}
 RESTART_FREE_TABLES = ("checks",)
-RESTART_FREE_DOC = ("time.end", "scene.name/description", "output.* other than output.interval", "checks.*")
+RESTART_FREE_DOC = ("time.end", "scene.name/description", "output.* other than output.interval and output.observers",
+                    "checks.*")
 
 
 
@@ -105,6 +108,8 @@ def scene_keys(scene):
     for i, m in enumerate(scene.get("membrane") or ()):
         if m.get("law_file"):
             flat[f"file:membrane.{i}.law_file"] = _file_digest(scene, m["law_file"], "law_file")
+    for i, rel in enumerate((scene.get("extensions") or {}).get("files") or ()):
+        flat[f"file:extensions.files.{i}"] = _file_digest(scene, rel, "[extensions].files")
     st = scene.get("structure") or {}
     if st.get("initial_state"):
         flat["file:structure.initial_state"] = _file_digest(scene, st["initial_state"], "initial_state")

@@ -57,13 +57,15 @@ def cmd_check(args):
     from mpi4py import MPI
     for key, path, what in code if MPI.COMM_WORLD.rank == 0 else ():
         print(f"not run by check: {key}: {path}, {what}; `run` needs --allow-code")
-    if any(key == "[mesh].file" for key, _, _ in code):
+    scene, unchecked, law_stood_in = _extension_names(scene, MPI.COMM_WORLD.rank == 0)
+    if any(key == "[mesh].file" for key, _, _ in code) or any(k.endswith(".kind") for k, _ in unchecked):
         if MPI.COMM_WORLD.rank == 0:
             print(f"scene: {scene['scene']['name']}  ({scene['_file']})")
-            print("mesh nodes: unknown (check does not run the gmsh script, and cannot count its nodes or "
-                  "check what is built on the mesh without running it)")
+            if any(key == "[mesh].file" for key, _, _ in code):
+                print("mesh nodes: unknown (check does not run the gmsh script, and cannot count its nodes or "
+                      "check what is built on the mesh without running it)")
         return 0
-    stand_in = stood_in(scene)
+    stand_in = stood_in(scene) or law_stood_in
     sim = Simulation(scene, out=None, allow_code="skip")
     d = sim.describe()
     if sim.rank == 0:
@@ -75,8 +77,9 @@ def cmd_check(args):
                             and not (stand_in and k == "stable_dt"))
             print(f"  {c['kind']:<22s} {c['name']:<16s} {rest}")
         if stand_in:
-            print(f"  stable steps and dt: not computed (they depend on the law {stand_in[0]!r} the law_file would "
-                  f"register; check stood in the default law to check the rest)")
+            print(f"  stable steps and dt: not computed (they depend on the law {stand_in[0]!r} the "
+                  f"{'law_file' if stood_in(scene) else '[extensions] file'} would register; check stood in the "
+                  f"default law to check the rest)")
             sim.destroy()
             return 0
         for k, v in d["limits"].items():
@@ -90,6 +93,32 @@ def cmd_check(args):
               f"steps: {d['steps']}, end: {_fmt(scene['time']['end'])} s, ranks: {d['ranks']}")
     sim.destroy()
     return 0
+
+
+def _extension_names(scene, root):
+    """(scene to check, [(key, name)] not checked, [contact law stood in]) for `rockfall check`:
+    a name only an [extensions] file would register is not checked (one printed line); an
+    unknown contact law is stood in for by the default law, an unknown component kind leaves
+    the model unbuilt. Without extension files the scene's observers must be registered."""
+    from .extensions import unregistered
+    from .output_observer import registered
+    missing = unregistered(scene)
+    if not scene["extensions"]["files"]:
+        registered(scene["output"]["observers"], scene["_file"], "[output].observers")
+        return scene, [], []
+    if not missing:
+        return scene, [], []
+    kinds = any(k.endswith(".kind") for k, _ in missing)
+    law = [n for k, n in missing if k == "[dem].law"]
+    if root:
+        rest = ("the model is not built without its component kind" if kinds else
+                "the default contact law stood in to check the rest" if law else "the rest is checked")
+        print(f"not checked: {', '.join(f'{k} {n!r}' for k, n in missing)} (an [extensions] file would register "
+              f"{'them' if len(missing) > 1 else 'it'}; check does not run it): {rest}")
+    if law and not kinds:
+        from dem import contact_laws
+        scene = {**scene, "dem": {**scene["dem"], "law": contact_laws.DEFAULT, "law_params": None}}
+    return scene, missing, law
 
 
 def cmd_run(args):
@@ -180,8 +209,9 @@ def _add_static_parser(sub):
 
 def _code_flags(q):
     q.add_argument("--allow-code", action="store_true",
-                   help="let the scene run its code: a [[membrane]] law_file (Python) or a gmsh script as "
-                        "mesh.file (see docs/security.md); without it such a scene is refused")
+                   help="let the scene run its code: a [[membrane]] law_file or an [extensions] files entry "
+                        "(Python), or a gmsh script as mesh.file (see docs/security.md); without it such a scene "
+                        "is refused")
     q.add_argument("--overwrite", action="store_true",
                    help="delete the rockfall outputs already in the output folder first (else a non-empty "
                         "folder is refused)")

@@ -17,7 +17,9 @@ class Model:
 
     def __init__(self, scene, comm, allow_code=False):
         from .build_structure import load_mesh
+        from .extensions import load_extensions
         self.scene = scene
+        load_extensions(scene, allow_code)          # what they register, the scene may name
         self.X, self.groups = load_mesh(scene, allow_code)
         self.structure = None
         self.dem = None

@@ -26,8 +26,10 @@ All hooks are collective: every rank calls them; only rank 0 writes files (`sim.
 Per-step hooks run on the hot path: keep them to a comparison unless they act.
 
 An observer is an extension: one file with a subclass of OutputObserver and one call of
-`register(name, cls)`; `Simulation.run(observers=[name, ...])` enables it for a run (after the
-scene's optional outputs, before the force filter, which reads their finished files).
+`register(name, cls)`; a scene's `[output] observers = [name, ...]` or
+`Simulation.run(observers=[name, ...])` enables it for a run (after the scene's optional
+outputs, before the force filter, which reads their finished files); a scene loads the file
+with `[extensions] files` (coupling.extensions, run only with --allow-code).
 """
 from .scene import SceneError
 
@@ -97,14 +99,14 @@ def register(name, cls):
     return cls
 
 
-def registered(names, where):
+def registered(names, where, key="observers"):
     """The classes of `names` (a list of registered names); an unknown one: one SceneError
-    line naming `where` and the known names."""
+    line naming `where`, `key` and the known names."""
     out = []
     for n in names:
         if n not in OBSERVERS:
             known = ", ".join(sorted(OBSERVERS)) or "none registered"
-            raise SceneError(f"{where}: observers: unknown observer {n!r} (known: {known})")
+            raise SceneError(f"{where}: {key}: unknown observer {n!r} (known: {known})")
         out.append(OBSERVERS[n])
     return out
 

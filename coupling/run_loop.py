@@ -51,7 +51,10 @@ class RunLoop:
                  overwrite=False, observers=()):
         self.sim = sim
         self.progress, self.restart, self.stop_after = progress, restart, stop_after
-        self.handle_signals, self.overwrite, self.names = handle_signals, overwrite, list(observers)
+        self.handle_signals, self.overwrite = handle_signals, overwrite
+        # the scene's [output] observers, then those of the call; a name in both runs once
+        self.scene_names = list(sim.scene["output"].get("observers", ()))
+        self.names = list(dict.fromkeys(self.scene_names + list(observers)))
 
     # -- set-up -------------------------------------------------------------------------
     def _start(self):
@@ -187,7 +190,8 @@ class RunLoop:
         from .output_observer import registered
         from .run_stopped import RunStopped
         sim, sc = self.sim, self.sim.scene
-        registered(self.names, sc["_file"])            # an unknown name: refused before any work
+        registered(self.scene_names, sc["_file"], "[output].observers")     # an unknown name: refused
+        registered(self.names, sc["_file"])                                  # before any work
         dt = sim.dt
         ck_int = sc["output"]["checkpoint_interval"]
         ck_every = max(1, int(round(ck_int / dt))) if ck_int > 0 else 0

@@ -7,7 +7,9 @@ types are errors. `schema_markdown()` renders this schema as the reference table
 (docs/scene.md is generated from it and checked by a test).
 
 Sections
-- `[scene]`, `[time]`, `[gravity]`, `[output]`, `[coupling]`, `[dem]`, `[structure]`: tables.
+- `[scene]`, `[time]`, `[gravity]`, `[output]`, `[coupling]`, `[dem]`, `[structure]`,
+  `[extensions]`: tables. `[extensions] files` names Python files that register extensions
+  (coupling.extensions: code, run only with --allow-code).
 - `[mesh]`: the structure's nodes and cells (a generator or a gmsh file) with named groups.
 - `[[membrane]]`, `[[truss]]`, `[[sliding_cable]]`, `[[component]]`, `[[pressure]]`,
   `[[line_load]]`, `[[support]]`, `[[point_mass]]`, `[[point_load]]`, `[[rock]]`, `[[wall]]`:
@@ -196,7 +198,11 @@ TABLES = {
         "force_filter_cfc": Key("float", 60.0, "-", "SAE J211 / ISO 6487 channel frequency class of the zero-phase filter applied after the run to forces.csv and reactions.csv (forces_filtered.csv, reactions_filtered.csv, peak_forces_filtered in summary.json; docs/outputs.md); not applied when output.interval is too long for the class; 0: no filtering", Range(0, 1e5)),
         "rock_frames": Key("bool", True, "-", "write rocks.pvd + rocks/*.vtu: every rock's spheres for ParaView at the structure.xdmf frame times (docs/outputs.md)"),
         "contacts": Key("bool", False, "-", "write contacts.csv: the contact force and cumulative impulse on each rock per partner (net, wall, rock) at each output row (docs/outputs.md)"),
+        "observers": Key("strs", [], "-", "names of output observers registered with coupling.output_observer.register (e.g. by an [extensions] file) to enable for the run, after the optional outputs above (as Simulation.run(observers=...); a name given in both is enabled once); an unknown name is an error listing the registered ones; a restart must name the same ones (their state is in the checkpoint)"),
         "checkpoint_interval": Key("float", 0.1, "s", "simulated time between checkpoints (DIR/checkpoint.npz, also written at the end and when a run is interrupted or stopped by the energy check; `rockfall run --restart DIR` continues from it); 0: none; at most checks.max_frames checkpoints", Range(0, TIME_MAX)),
+    },
+    "extensions": {
+        "files": Key("strs", [], "-", "Python files, relative to the scene file, executed once each, in order, before the model is built (each imported as a module of its own), to register what the scene names: a contact law (dem.contact_laws.register), a component kind (structure_fenicsx.component.register_kind), an observer (coupling.output_observer.register); they are code: run only with --allow-code, never by `rockfall check` (docs/security.md, docs/extending.md)"),
     },
     "checks": {
         "balance_warn": Key("float", 0.01, "-", "warn once when the relative energy balance error passes this", Range(0, 1e6, lo_open=True)),
@@ -393,6 +399,8 @@ def _type_ok(kind, v):
         return isinstance(v, list) and len(v) == 2 and all(isinstance(c, int) and not isinstance(c, bool) for c in v)
     if kind == "ints":
         return isinstance(v, list) and all(isinstance(c, int) and not isinstance(c, bool) for c in v)
+    if kind == "strs":
+        return isinstance(v, list) and all(isinstance(c, str) for c in v)
     if kind == "float_or_str":
         return isinstance(v, str) or (isinstance(v, num) and not isinstance(v, bool))
     if kind == "params":
@@ -402,7 +410,7 @@ def _type_ok(kind, v):
 
 KIND_TEXT = {"float": "a number", "int": "an integer", "bool": "true or false", "str": "a string",
              "vec3": "a list of 3 numbers", "vec2": "a list of 2 numbers", "ints2": "a list of 2 integers",
-             "ints": "a list of integers", "float_or_str": "a number or \"auto\"",
+             "ints": "a list of integers", "strs": "a list of strings", "float_or_str": "a number or \"auto\"",
              "params": "a table of numbers (or strings)"}
 
 
@@ -420,10 +428,11 @@ def _convert(kind, v):
             if abs(c) > INT_LIMIT:
                 return None, f"{_show(c)} is out of range (at most {INT_LIMIT:.3g} in magnitude)"
         return v, None
-    if kind == "str":
-        bad = _control_char(v)
-        if bad is not None:
-            return None, f"must not contain control characters (got {ord(bad):#04x})"
+    if kind in ("str", "strs"):
+        for c in (v if isinstance(v, list) else [v]):
+            bad = _control_char(c)
+            if bad is not None:
+                return None, f"must not contain control characters (got {ord(bad):#04x})"
         return v, None
     if kind == "params":
         out = {}

@@ -1,7 +1,9 @@
 """Code a scene can make rockfall run, and the consent it needs (docs/security.md).
 
-Two scene keys name files that are executed, not read as data:
+Three scene keys name files that are executed, not read as data:
 - `[[membrane]] law_file`: a Python file, executed to register user material laws;
+- `[extensions] files`: Python files, executed (coupling.extensions) to register contact laws,
+  component kinds and observers the scene names;
 - `[mesh] file` when it is a gmsh script (anything that is not a .msh mesh, whatever its
   name): gmsh executes it, and a script can run shell commands (`SystemCall`).
 
@@ -33,6 +35,10 @@ def code_in_scene(scene):
         if mem.get("law_file"):
             path = os.path.realpath(resolve_path(scene, mem["law_file"], f"[[membrane]] {i}.law_file"))
             found.append((f"[[membrane]] {i}.law_file", path, "a Python file: executed to register material laws"))
+    from .extensions import KEY, files
+    for _, path in files(scene):
+        found.append((KEY, path, "a Python file: executed to register extensions (contact laws, component kinds, "
+                                  "observers)"))
     return found
 
 

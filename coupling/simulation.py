@@ -39,9 +39,10 @@ class Simulation:
     dt_net, dt_over_net; strong (a StrongCoupling, or None for the weak scheme)."""
 
     def __init__(self, scene, out=None, comm=None, allow_code=False):
-        """allow_code: the scene may run its code (a [[membrane]] law_file, a gmsh script as
-        mesh.file); False refuses such a scene (SceneError), "skip" builds it without running
-        the code (`rockfall check`: a user law is stood in for by the default law)."""
+        """allow_code: the scene may run its code (a [[membrane]] law_file, [extensions] files,
+        a gmsh script as mesh.file); False refuses such a scene (SceneError), "skip" builds it
+        without running the code (`rockfall check`: a user law is stood in for by the default
+        law)."""
         self._t_construct = time.perf_counter()     # summary.json setup_s counts from here
         from .model import Model
         from .time_step_policy import TimeStepPolicy
@@ -232,8 +233,9 @@ class Simulation:
         checkpoint (as an interrupt does; RunStopped); handle_signals: SIGINT/SIGTERM stop the
         run at the next step boundary with a checkpoint instead of killing it.
         observers: names of observers registered with coupling.output_observer.register, run
-        after the scene's optional outputs (give the same names to a restart of the run); an
-        unknown name is a SceneError listing the registered ones."""
+        after the scene's optional outputs, added to the scene's [output] observers (a name in
+        both runs once; give the same names to a restart of the run); an unknown name is a
+        SceneError listing the registered ones."""
         from .run_loop import RunLoop
         return RunLoop(self, progress, restart, stop_after, handle_signals, overwrite, observers).run()
 
