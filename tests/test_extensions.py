@@ -271,3 +271,30 @@ def test_scene_and_call_observer_enabled_once(tmp_path):
         sim.destroy()
     assert summary["snapshot_observers"] == 1
     assert len([n for n in os.listdir(tmp_path / "out") if n.startswith("snap_")]) == STEPS // EVERY
+
+
+def test_check_stands_in_the_default_law_for_an_extension_law(tmp_path, capfd):
+    """A contact law only an extension registers: check builds the rocks with the default law
+    (the file is not run) and prints no stable step or dt (they depend on the law)."""
+    text = """
+[time]
+end = 0.01
+[extensions]
+files = ["{tag}_ext.py"]
+[dem]
+law = "{tag}_law"
+law_params = { normal_stiffness = 1e6 }
+[[rock]]
+radius = 0.1
+density = 2000.0
+position = [0.0, 1.0, 0.0]
+[[wall]]
+"""
+    scene = write(tmp_path, "exti", scene=text)
+    code, out, err = rockfall(capfd, "check", scene)
+    assert code == 0, err
+    assert not (tmp_path / "ran_exti.marker").exists()
+    skipped = [x for x in out.splitlines() if x.startswith("not checked:")]
+    assert len(skipped) == 1 and "[dem].law 'exti_law'" in skipped[0] and "default contact law" in skipped[0]
+    assert "Rock" in out and "not computed" in out
+    assert not any(x.startswith("dt:") or "stable step " in x for x in out.splitlines())
