@@ -5,11 +5,15 @@
 For each size, in a fresh subprocess (so its peak memory is its own ru_maxrss): build, run the
 sphere into contact, then time the coupled step (structure step + near-rock interface gather +
 DEM step + force push) and the structure step alone; time per simulated second = step / dt.
-Setup (mesh, forms, JIT from a warm cache) is reported apart.
+Setup (mesh, forms, JIT from a warm cache) is reported apart. Each row also names the binding
+stable-step limit and dt / dt_net, the ratio of the step used to the net's own stable step
+(`rockfall check`'s figures), and the table ends with the growth exponent of the wall time per
+simulated second between consecutive sizes, p in cost ~ N^p (N = triangles).
 
 Run: .venv/bin/python benchmarks/scaling.py [--sizes 22,50,100,158] [--steps 100] [--repeats 5]
      (under mpirun -n 2 each size runs on 2 ranks: the child is the MPI job)
-Prints a table and, last, one JSON line {"sizes": [...], "machine", "ranks"}.
+Prints a table and, last, one JSON line {"sizes": [...], "growth_exponents": [...], "machine",
+"ranks"}.
 """
 import argparse
 import json
@@ -53,6 +57,7 @@ def child(n, steps, repeats):
     rss = comm.allreduce(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
     res = {"n": n, "triangles": len(itf.triangles), "nodes": int(s.state.N), "dt": dt,
            "coupled_step_ms": round(c * 1e3, 4), "structure_step_ms": round(st * 1e3, 4),
+           "dt_net": sim.dt_net, "dt_over_net": round(sim.dt_over_net, 4), "binding_limit": sim.binding_limit,
            "wall_per_simulated_s": round(c / dt, 2), "peak_rss_mb": round(rss, 1),
            "near_nodes": int(len(itf._near)), "setup_s": round(setup, 2), "steps_to_contact": k}
     sim.destroy()
@@ -89,14 +94,18 @@ def main():
         rows.append(json.loads(out.stdout.strip().splitlines()[-1]))
     if MPI.COMM_WORLD.rank != 0:
         return
-    print(f"{'triangles':>9} {'nodes':>7} {'dt [s]':>9} {'coupled ms':>10} {'structure ms':>12} "
-          f"{'wall/sim s':>10} {'peak MB':>8} {'near nodes':>10}")
+    print(f"{'triangles':>9} {'nodes':>7} {'dt [s]':>9} {'dt/dt_net':>9} {'coupled ms':>10} {'structure ms':>12} "
+          f"{'wall/sim s':>10} {'peak MB':>8} {'near nodes':>10}  binding limit")
     for r in rows:
-        print(f"{r['triangles']:>9} {r['nodes']:>7} {r['dt']:>9.3g} {r['coupled_step_ms']:>10.3f} "
-              f"{r['structure_step_ms']:>12.3f} {r['wall_per_simulated_s']:>10.1f} {r['peak_rss_mb']:>8.0f} "
-              f"{r['near_nodes']:>10}")
+        print(f"{r['triangles']:>9} {r['nodes']:>7} {r['dt']:>9.3g} {r['dt_over_net']:>9.3f} "
+              f"{r['coupled_step_ms']:>10.3f} {r['structure_step_ms']:>12.3f} {r['wall_per_simulated_s']:>10.1f} "
+              f"{r['peak_rss_mb']:>8.0f} {r['near_nodes']:>10}  {r['binding_limit']}")
+    growth = [round(float(np.log(b["wall_per_simulated_s"] / a["wall_per_simulated_s"]) /
+                          np.log(b["triangles"] / a["triangles"])), 2) for a, b in zip(rows, rows[1:])]
+    for (a, b), p in zip(zip(rows, rows[1:]), growth):
+        print(f"cost growth {a['triangles']} -> {b['triangles']} triangles: N^{p}")
     from benchmarks._machine import machine
-    print(json.dumps({"sizes": rows, "machine": machine(), "ranks": ranks}))
+    print(json.dumps({"sizes": rows, "growth_exponents": growth, "machine": machine(), "ranks": ranks}))
 
 
 if __name__ == "__main__":
