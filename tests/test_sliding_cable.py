@@ -4,7 +4,7 @@ import math
 import numpy as np
 import pytest
 
-from structure_fenicsx.sliding_cable import SlidingCable
+from structure_fenicsx.sliding_cable import ReturnMapStatus, SlidingCable
 from cable_helpers import integrate
 
 E_R, A_R, RHO = 1.13e11, 1.645e-4, 7850.0
@@ -547,8 +547,9 @@ def test_solver_paths_agree_with_exact_dp_on_a_stiff_nearly_slack_rope():
         worst = max(worst, float(np.abs(fast.chain_unstretched_lengths - ref.chain_unstretched_lengths).max()))
         Nf, Nr = fast.tension(x), ref.tension(x)
         worst_n = max(worst_n, float(np.abs(Nf - Nr).max() / max(Nr.max(), 1.0)))
-        it = fast.last_iterations
-        paths["dp" if it >= 1000000 else ("active set" if it >= 10000 else "newton")] += 1
+        st = fast.last_status
+        paths["dp" if st >= ReturnMapStatus.DUAL_DP else ("active set" if st is ReturnMapStatus.ACTIVE_SET
+                                                         else "newton")] += 1
     # the KKT test accepts 1e-10 in log-tension: on a slack chain (-d ln P/dL ~ 1/L) that is
     # ~1e-10 m of rope; the forces agree to round-off
     assert worst <= 1e-10, worst

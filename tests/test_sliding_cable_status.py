@@ -42,9 +42,6 @@ def test_each_solver_path_is_named_and_gives_the_unique_state(max_iter, max_acti
     assert np.all(cab.slip_state == -1)        # rope moves into the chains towards the pulled end
     assert np.allclose(cab.chain_unstretched_lengths, ref.chain_unstretched_lengths,
                        rtol=0, atol=1e-12)
-    it = cab.last_iterations                                # the combined count agrees
-    assert (it >= 1000000) == (status >= ReturnMapStatus.DUAL_DP)
-    assert (10000 <= it < 1000000) == (status is ReturnMapStatus.ACTIVE_SET)
     assert cab.n_fallback == (1 if status is ReturnMapStatus.DUAL_DP else 0)
     assert cab.n_not_converged == 0 and cab.n_kept_state == 0
 

@@ -245,20 +245,6 @@ class SlidingCable:
         return ReturnMapStatus(self._last_status)
 
     @property
-    def last_iterations(self):
-        """The last update's solver path as one count: the Newton iterations, + 10000 +
-        100 x the active-set rounds if that iteration ran, + 1e6 if the DP ran, + 1e6 more
-        if the previous state was kept (`last_status` names the path)."""
-        it = self.last_newton_iterations
-        if self.last_active_set_rounds > 0:
-            it += 10000 + 100 * self.last_active_set_rounds
-        if self._last_status >= _DUAL_DP:
-            it += 1000000
-        if self._last_status == _KEPT_STATE:
-            it += 1000000
-        return it
-
-    @property
     def chain_unstretched_lengths(self):
         """Unstretched rope length in each chain [m] (copy); sums to L."""
         return self._Lc.copy()
