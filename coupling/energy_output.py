@@ -86,14 +86,17 @@ class EnergyRows(OutputObserver):
     def at_output(self, t, step):
         sim = self.sim
         e_s = sim.structure.energies() if sim.structure is not None else None
-        cols, total = sim._energy_row(e_s, self.dem_e)
+        dem_e = self.dem_e
+        if sim.net_dashpot is not None:
+            dem_e = sim.net_dashpot.energies_at_step_start(dem_e)
+        cols, total = sim._energy_row(e_s, dem_e)
         if self.e0 is None:
             self.e0 = total
         # relative to the energy in motion: kinetic + strain + dissipated + load work
         self.scale = max(self.scale, cols[0] + cols[1] + abs(cols[2]) + abs(cols[4]) + abs(cols[5]))
         err = (total - self.e0) / max(self.scale, 1e-30)
         self.max_err = max(self.max_err, abs(err))
-        self.table.row([t] + cols + [err] + sim._energy_parts(e_s, self.dem_e))
+        self.table.row([t] + cols + [err] + sim._energy_parts(e_s, dem_e))
         self.err, self.cols = err, cols
 
     def after_step(self, step, t):

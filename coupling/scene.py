@@ -220,6 +220,8 @@ TABLES = {
         "tolerance": Key("float", 1e-8, "-", "strong coupling: relative interface residual to stop at", Range(1e-16, 1)),
         "max_residual": Key("float", 0.1, "-", "strong coupling: a step whose iterations end above this relative residual stops the run (the iteration diverged: lower time.dt)", Range(0, 1e6, lo_open=True)),
         "subcycles": Key("float_or_str", "auto", "-", "DEM steps per structure step, or \"auto\" (from the contact step)", Range(1, 1e6)),
+        "net_dashpot": Key("str", "auto", "-", "weak scheme: the rock-net contact dashpots \"implicit\" in the net's node velocities (so light net nodes do not limit dt; \"auto\" = implicit) or \"explicit\" (applied by the DEM with the nodes' last velocities, dt limited ~ node mass); set only where rocks meet a net in the weak scheme",
+                           choices=("auto", "implicit", "explicit")),
     },
     "dem": {
         "parameter_set": Key("str", "none", "-", "the paper's DEM parameter sets (section 5.1): \"A\" (mu 0.4, e 0.6, E 1e6, alpha 146.25 deg), \"B\" (0.4, 0.6, 2e6, 168.75), \"C\" (0.4, 0.3, 2e6, 45); sets friction, restitution, young and each rock's default rotation_angle",

@@ -72,6 +72,13 @@ class Simulation:
         if p.strong:
             from .strong_coupling import StrongCoupling
             self.strong = StrongCoupling(self, scene["coupling"]["max_iterations"], scene["coupling"]["tolerance"])
+        self.net_dashpot = None
+        if p.implicit_net_dashpot:
+            from .net_dashpot import NetDashpots
+            self.net_dashpot = NetDashpots(self)
+            self._dem_path.impulses = self.net_dashpot.take_impulses
+        self.structure_step = self.net_dashpot.structure_step if self.net_dashpot is not None else \
+            (self.structure.step if self.structure is not None else None)
 
     def _contact_node_dt(self):
         """The contact-net node limit [s] at the rocks' current speed (TimeStepPolicy)."""
@@ -263,7 +270,7 @@ class Simulation:
         loop themselves): structure t_n -> t_n+1 with the interface force of t_n, then the DEM
         with the new node positions. Returns the forces on the interface nodes of t_n+1 (a
         reused array: the DEM's)."""
-        self.structure.step(self.dt)
+        self.structure_step(self.dt)
         self._dem_advance(None, None, None, self.dt, 1)
         return self.dem.triangle_node_forces(self.net_set)
 

@@ -21,18 +21,26 @@ class DemAdvance:
     def __init__(self, dem, net_set, n_nodes):
         self.dem, self.net_set = dem, net_set
         self._xk = np.empty((n_nodes, 3))
+        self.impulses = None      # a callable giving the rocks' (rock, P, J) for this advance, or None
 
     def forces(self, x_old, x_new, v_new, dt, nsub, f_avg, hint=None):
         """Advance; returns the node forces of t_n+1: the DEM's reused array for nsub = 1
         (x_old and f_avg unused), else f_avg (n, 3) filled with the sub-steps' mean. hint: a
         bound [m] on how far the nodes moved since the DEM last saw them (None: unknown)."""
         dem, net = self.dem, self.net_set
+        imp = self.impulses() if self.impulses is not None else None
+        if self.impulses is not None:
+            self._note_dashpot_force(imp, dt)
         if nsub == 1:
+            if imp is not None:
+                dem.apply_impulses(*imp)
             dem.set_triangle_nodes(x_new, v_new, net, hint)
             dem.step(dt)
             return dem.triangle_node_forces(net)
         h = dt / nsub
         xk = self._xk
+        if imp is not None:
+            imp = (imp[0], imp[1], imp[2] / nsub)      # spread evenly over the sub-steps
         for k in range(1, nsub + 1):
             a = k / nsub
             if k == nsub:
@@ -40,6 +48,8 @@ class DemAdvance:
             else:
                 np.multiply(x_old, 1 - a, out=xk)
                 xk += a * x_new
+            if imp is not None:
+                dem.apply_impulses(*imp)
             dem.set_triangle_nodes(xk, v_new, net, None if hint is None else hint / nsub)
             dem.step(h)
             if k == 1:
@@ -48,6 +58,18 @@ class DemAdvance:
                 f_avg += dem.triangle_node_forces(net)
         f_avg /= nsub
         return f_avg
+
+
+    def _note_dashpot_force(self, imp, dt):
+        """The net set's rock_dashpot_force for this advance: each rock's impulses / dt [N]."""
+        ts = self.dem.triangle_sets[self.net_set]
+        if imp is None:
+            if ts.rock_dashpot_force.any():
+                ts.rock_dashpot_force = np.zeros_like(ts.rock_dashpot_force)
+            return
+        fd = np.zeros((len(self.dem.rocks), 3))
+        np.add.at(fd, imp[0], imp[2] / dt)
+        ts.rock_dashpot_force = fd
 
 
 class _NodeMemory:
@@ -85,7 +107,8 @@ class WeakStepper(_NodeMemory):
     def __init__(self, sim):
         super().__init__(sim)
         s, itf = sim.structure, sim.interface
-        self.structure_half = None if s is None else (lambda step, t, _step=s.step, _dt=sim.dt: _step(_dt))
+        self.structure_half = None if s is None else \
+            (lambda step, t, _step=sim.structure_step, _dt=sim.dt: _step(_dt))
         self.rocks_half = None if sim.dem is None else self._rocks
         self._f_avg = np.zeros((len(itf.nodes), 3)) if (itf is not None and sim.subcycles > 1) else None
         self._advance = sim._dem_advance

@@ -3,9 +3,15 @@
 Limits [s] (`limits`, by name; `rockfall check` prints them and scripts parse them):
 - "structure:<component>": each structural component's stable explicit step, "structure" the
   smallest of them;
-- "contact-net node": a rock on the lightest free net node (contact spring + dashpot, the
-  notes' damped bound), with "structure+contact" the two frequencies added in quadrature
-  (a net node in contact carries both stiffnesses).
+- "contact-net node": a rock on the lightest free net node (contact spring + dashpot), with
+  "structure+contact" the node carrying the membrane's stiffness as well. With the explicit
+  net dashpot (coupling.net_dashpot = "explicit") the notes' damped bound and the two
+  frequencies added in quadrature; with the implicit one (the default of the weak scheme,
+  coupling.net_dashpot module) the bound dt^2 (k + K) <= 4 m + c dt / 2, which does not shrink
+  with the node mass;
+- "contact-net resolution" (implicit net dashpot only): the shortest rock-net contact / 50:
+  the structure step resolves each contact as the DEM's recommended step does (the dashpot
+  force is held over a structure step, the net sees the rock's elastic force a step late).
 The stable step is the smallest binding limit (the strong scheme treats the contact on the
 net implicitly: its two contact limits do not bind); dt = "auto" is time.safety x it, or the
 DEM's recommended step when nothing else binds. A given dt above it is refused unless
@@ -41,12 +47,12 @@ class TimeStepPolicy:
         strong = self.strong = sc["coupling"]["scheme"] == "strong"
         if strong and m.interface is None:
             raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
+        self.implicit_net_dashpot = self._net_dashpot(strong)
         if m.interface is not None:
             limits["contact-net node"] = self.contact_node_dt()
-            # a net node in contact carries the membrane's and the contact's stiffness: their
-            # frequencies add in quadrature (omega^2 <= omega_s^2 + omega_c^2, Weyl)
-            limits["structure+contact"] = 1.0 / math.sqrt(1.0 / limits["structure"] ** 2 +
-                                                          1.0 / limits["contact-net node"] ** 2)
+            limits["structure+contact"] = self.contact_node_dt(limits["structure"])
+            if self.implicit_net_dashpot:
+                limits["contact-net resolution"] = self.net_contact_resolution_dt()
         # strong coupling treats the contact on the net implicitly: its node limit does not bind
         binding = {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))}
         stable = min(binding.values()) if binding else math.inf
@@ -84,20 +90,62 @@ class TimeStepPolicy:
             raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
         return int(sub)
 
-    def contact_node_dt(self):
-        """The contact step of the lightest free net node: the DEM contact law's two-body
-        estimate (ContactLaw.node_contact_dt) for every rock against the net's material, at
-        the current approach speed and at least each rock's initial overlap with the net [s]."""
+    def _net_dashpot(self, strong):
+        """True if the weak scheme takes the net's contact dashpots implicitly
+        (coupling.net_dashpot, coupling.net_dashpot module); SceneError where the key does not
+        apply."""
+        sc = self.scene
+        mode = sc["coupling"]["net_dashpot"]
+        if mode != "auto" and (strong or self.model.interface is None):
+            why = "the strong scheme treats the contact implicitly" if strong else \
+                "the scene has no rocks on a net (no DEM-FEM interface)"
+            raise SceneError(f"{sc['_file']}: coupling.net_dashpot: \"{mode}\" does not apply: {why}; "
+                             f"leave it \"auto\"")
+        return not strong and self.model.interface is not None and mode != "explicit"
+
+    def net_contact_resolution_dt(self, steps_per_contact=50):
+        """The structure step that resolves the shortest rock-net contact (the law's contact
+        duration on the net's material at the current approach speed) by steps_per_contact
+        steps [s], as the DEM's recommended step does for its own contacts: with the implicit
+        net dashpot the dashpot force is held over a structure step and the net takes the
+        rock's elastic force a step late, so this, not stability, bounds a stiff contact
+        (E_DE = 3e10 on an 8 x 8 net: 3 % energy error at 1/16 of the contact, 0.3 % at 1/25)."""
+        dem = self.model.dem
+        net_mat = dem.triangle_sets[self.model.net_set].material
+        speed = self.impact_speed()
+        return min((dem.law.contact_duration(mat, net_mat, float(cl.radii.min()), cl.mass, speed)
+                    for cl, mat, _ in dem.rocks), default=math.inf) / steps_per_contact
+
+    def contact_node_dt(self, dt_structure=None):
+        """The contact step of the lightest free net node [s], for every rock against the
+        net's material at the current approach speed and at least its initial overlap.
+        Explicit dashpot: the law's two-body estimate (ContactLaw.node_contact_dt); with
+        dt_structure [s] (the "structure+contact" limit) a net node in contact carries the
+        membrane's and the contact's stiffness: their frequencies add in quadrature
+        (omega^2 <= omega_s^2 + omega_c^2, Weyl). Implicit dashpot: the largest dt with
+        dt^2 (k + K) <= 4 m + c dt / 2 (coupling.net_dashpot; K = 4 m / dt_structure^2 the
+        node's share of the structure's stiffness, m the two-body mass) with c dt / 2 in
+        place of 2 c dt (coupling.net_dashpot: the staggered elastic force)."""
         dem, itf = self.model.dem, self.model.interface
         m_node = itf.min_free_node_mass()
         if not math.isfinite(m_node):
-            return math.inf
+            return math.inf if dt_structure is None else dt_structure
         net_mat = dem.triangle_sets[self.model.net_set].material
         speed = self.impact_speed()
         overlap = self.initial_net_overlap()
-        return min((dem.law.node_contact_dt(mat, net_mat, float(cl.radii.max()), cl.mass, m_node,
-                                            speed, float(overlap[i]))
-                    for i, (cl, mat, _) in enumerate(dem.rocks)), default=math.inf)
+        out = math.inf
+        for i, (cl, mat, _) in enumerate(dem.rocks):
+            args = (mat, net_mat, float(cl.radii.max()), cl.mass)
+            spring = getattr(dem.law, "node_contact_spring", None) if self.implicit_net_dashpot else None
+            if spring is None:
+                dt = dem.law.node_contact_dt(*args, m_node, speed, float(overlap[i]))
+                if dt_structure is not None:
+                    dt = 1.0 / math.sqrt(1.0 / dt_structure ** 2 + 1.0 / dt ** 2)
+            else:
+                k, c = spring(*args, speed, float(overlap[i]))
+                dt = implicit_dashpot_dt(k, c, 1.0 / (1.0 / cl.mass + 1.0 / m_node), dt_structure)
+            out = min(out, dt)
+        return out
 
     def initial_net_overlap(self):
         """Largest initial overlap [m] of each rock's spheres with the net's triangles (0 if
@@ -144,3 +192,15 @@ class TimeStepPolicy:
     def report(self):
         """{binding_limit, dt_net, dt_over_net} for describe() and summary.json."""
         return {"binding_limit": self.binding_limit, "dt_net": self.dt_net, "dt_over_net": self.dt_over_net}
+
+
+def implicit_dashpot_dt(k, c, m, dt_structure=None):
+    """Largest dt [s] with dt^2 (k + K) <= 4 m + c dt / 2 for a mass m [kg] on a spring k
+    [N/m] (plus K = 4 m / dt_structure^2) with a dashpot c [N s/m] taken at the end velocity
+    (coupling.net_dashpot); (c / 2 + sqrt(c^2 / 4 + 16 k m)) / (2 k) without the structure,
+    c / (2 k) for a massless node."""
+    a = k / m + (4.0 / dt_structure ** 2 if dt_structure is not None else 0.0)
+    if not a > 0:
+        return math.inf
+    b = 0.5 * c / m
+    return (b + math.sqrt(b * b + 16.0 * a)) / (2.0 * a)

@@ -116,3 +116,22 @@ def add_force_at(force, torque, i, rx, ry, rz, Fx, Fy, Fz):
     torque[i, 0] += ry * Fz - rz * Fy
     torque[i, 1] += rz * Fx - rx * Fz
     torque[i, 2] += rx * Fy - ry * Fx
+
+
+@numba.njit(cache=True)
+def apply_impulses(rock, P, J, pos, vel, angmom, mass, quat, inertia, rotm, omega):
+    """Impulse J[k] [N s] at the point P[k] [m] on rock[k]: v += J / m, L += (P - x) x J;
+    omega re-derived for the rocks touched."""
+    for k in range(rock.shape[0]):
+        i = rock[k]
+        rx = P[k, 0] - pos[i, 0]
+        ry = P[k, 1] - pos[i, 1]
+        rz = P[k, 2] - pos[i, 2]
+        vel[i, 0] += J[k, 0] / mass[i]
+        vel[i, 1] += J[k, 1] / mass[i]
+        vel[i, 2] += J[k, 2] / mass[i]
+        angmom[i, 0] += ry * J[k, 2] - rz * J[k, 1]
+        angmom[i, 1] += rz * J[k, 0] - rx * J[k, 2]
+        angmom[i, 2] += rx * J[k, 1] - ry * J[k, 0]
+    for k in range(rock.shape[0]):
+        _derive(rock[k], quat, angmom, inertia, rotm, omega)

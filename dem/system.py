@@ -26,7 +26,7 @@ from .contact_search import find_sphere_pairs
 from .contact_laws import ContactLaw, create
 from .contact_material import ContactMaterial
 from .quaternion import quat_from_matrix, quat_multiply
-from .rigid_body import derive_all, kick, kinetic_energies, update_spheres
+from .rigid_body import apply_impulses, derive_all, kick, kinetic_energies, update_spheres
 from .sphere_contact import rocks_may_touch
 from .system_step import (DONE, N_ROCK_ROWS, R_ANGMOM, R_FORCE, R_INERTIA, R_OMEGA, R_POS,
                           R_TORQUE, R_VEL, S_BODY, S_X, entry_point)
@@ -52,7 +52,7 @@ def _null_set():
     i1 = np.zeros(1, np.int64)
     return (ro, ro, i2, i1, np.zeros((2, 0, 3)), np.zeros((2, 1), np.int64),
             np.zeros((2, 0, 5), np.int64), np.zeros((2, 0, 7)), np.zeros((2, 0), np.int64), i1,
-            np.zeros((0, 21)), np.zeros((0, 4)), i1, np.zeros(1), f2)
+            np.zeros((0, 21)), np.zeros((0, 4)), i1, np.zeros(1), f2, np.zeros(0), i1)
 
 
 class _Plan:
@@ -365,6 +365,16 @@ class DemSystem:
         if dt != self._checked[0] or rate > self._checked[1]:
             self._check_dt(dt, rate)
 
+    def apply_impulses(self, rock, points, impulses):
+        """Give rock[j] the impulse impulses[j] (N s, world) at the point points[j] (m): its
+        momentum changes by it and its angular momentum about its centre by (P - x) x J, so
+        the pair's moment about any point is P x J. For forces a caller computed outside the
+        step (the coupling's implicit net dashpots): called before a step, once per step."""
+        if len(rock):
+            apply_impulses(np.asarray(rock, np.int64), np.ascontiguousarray(points, float),
+                           np.ascontiguousarray(impulses, float), self.pos, self.vel, self.angmom,
+                           self.mass, self.quat, self.inertia, self.rotm, self.omega)
+
     def _check_dt(self, dt, rate):
         from .time_step import shortest_contact_duration
         speed = max(rate, self._checked[1] if dt == self._checked[0] else 0.0)
@@ -463,7 +473,8 @@ class DemSystem:
 
         - a triangle set (the net, a triangle wall): minus the sum of its node forces
           (triangle_node_forces); with several rocks each touched node goes to the rock with
-          the nearest sphere surface (exact unless two rocks touch the same triangles);
+          the nearest sphere surface (exact unless two rocks touch the same triangles); plus
+          the set's rock_dashpot_force (its exported dashpots, given as impulses);
         - the rest of the rock's contact force (its force minus m g and the sets' share)
           goes to its one other partner: the plane one of its spheres touches or the rock
           it touches (sphere-sphere contact list); with several such partners at once the
@@ -484,8 +495,11 @@ class DemSystem:
             else:
                 d = np.linalg.norm(ts.x[ids][:, None, :] - self.sph_x[None, :, :], axis=2) - self.sph_r[None, :]
                 owner = self.sph_rock[np.argmin(d, axis=1)]
+            fd = ts.rock_dashpot_force
             for i in range(nr):
                 F = -f[owner == i].sum(axis=0)
+                if len(fd):
+                    F = F + fd[i]       # the dashpots a caller solved (not in self.force)
                 if np.any(F != 0.0):
                     out.append((i, ts.name, F))
                     rest[i] -= F

@@ -4,7 +4,7 @@ set (Verlet check and contact pass) and the second half kick.
 Why one call: a Numba call costs about 60 ns per array argument (type check and a MemInfo for
 each), and the step used four calls with 67 array arguments plus the Python around them, about
 8 us of the 34 us an impact step took.  Here the rock state travels as one block, each triangle
-set as one tuple of 15 arrays (TriangleSet.kernel_args), and the loop over the sets is compiled.
+set as one tuple of 17 arrays (TriangleSet.kernel_args), and the loop over the sets is compiled.
 
 Layout of the rock block rb (7, n_rocks, 3), rows (SI, world frame): position of the centre of
 mass (m), velocity (m/s), angular momentum (kg m^2/s), angular velocity (rad/s), force (N),
@@ -23,8 +23,9 @@ from .compat import compiled_entry
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
-from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_HAS_PAIRS, I_MOVING,
-                           I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS, I_TOUCHED)
+from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_DASHPOTS, I_EXPORT,
+                           I_HAS_PAIRS, I_MOVING, I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS,
+                           I_TOUCHED)
 from .walls import plane_contacts
 
 R_POS, R_VEL, R_ANGMOM, R_OMEGA, R_FORCE, R_TORQUE, R_INERTIA = range(7)
@@ -70,7 +71,7 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
                                      plane_active, pl_acc)
         k0 = 0
     for k in range(k0, n_sets):
-        X, V, tc, pairs, nodal, hoff, hkey, hf, touch, iw, fw, par, sti, stf, s_ref = sets[k]
+        X, V, tc, pairs, nodal, hoff, hkey, hf, touch, iw, fw, par, sti, stf, s_ref, dsf, dsi = sets[k]
         x_ref = nodal[1]
         if k != first:
             # pair list valid while sphere + node displacement since the build < skin; the
@@ -90,12 +91,12 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
         p = sti[I_PARITY]
         q = 1 - p
         iscr, nscr, tstamp, fentry = scratch_views(iw, X.shape[0], tc.shape[0])
-        nc, nt, r, overflow, nneg, net = triangle_contacts(
+        nc, nt, r, overflow, nneg, net, nd = triangle_contacts(
             dt, X, V, tc, pairs[:ns + 1], pairs[2 * ns + 1:], sph_x, sph_r,
             sph_rock, pos, vel, omega, mass, par, force, torque, nodal[0], touch[p],
             sti[I_TOUCHED], hoff[p], hkey[p], hf[p, :, 0:3], hf[p, :, 3:7], hoff[q], hkey[q],
             hf[q, :, 0:3], hf[q, :, 3:7], touch[q], stf[F_ACC:F_ACC + 4], iscr, fw, nscr,
-            tstamp, fentry)
+            tstamp, fentry, sti[I_EXPORT] != 0, dsf, dsi)
         if overflow:
             return -3 - k
         sti[I_PARITY] = q
@@ -103,6 +104,7 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
         sti[I_TERMS] = nc
         sti[I_SADDLES] = nneg
         sti[I_CONTACTS] = net
+        sti[I_DASHPOTS] = nd
         if r > rate[0]:
             rate[0] = r
     if kick_after and mass.shape[0] == 1:

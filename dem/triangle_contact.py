@@ -242,7 +242,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                       sph_rock, pos, vel, omega, mass, par, force, torque, node_force,
                       touched, n_touched, h_off, h_key, h_n, h_xi,
                       nh_off, nh_key, nh_n, nh_xi, touched_new, acc, iscr, fscr, nscr, tstamp,
-                      fentry):
+                      fentry, dexp, dsf, dsi):
     """Contact forces of all spheres on one triangle set for one step.
 
     X, V (n_nodes,3): node positions (m) and velocities (m/s); tc (n_tri,12): the triangles'
@@ -257,10 +257,15 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     acc (4,): += normal-dashpot dissipation, += friction dissipation (J), = elastic energy (J),
     += work done on the nodes by the contact forces, sum f_i . v_i dt (J).
     iscr, fscr, nscr, tstamp, fentry: the work arrays of new_scratch (reused between calls).
+    dexp: export the normal dashpots instead of applying them (the coupling solves them
+    implicitly in the net's node velocities, coupling.net_dashpot): every dashpot is written
+    to dsf / dsi (dashpot_views) and gives no force here and books no dissipation; its
+    explicit estimate still sets the Coulomb limits.
     Returns (n_terms, n_touched_new, max approach speed of new positive contacts (m/s),
-    overflow, n_saddles, n_net): n_terms counts all non-zero terms, n_saddles the negative
-    ones, n_net the sum of the coefficients (the number of separate contact patches: one per
-    sphere on a flat, convex or gently folded surface).
+    overflow, n_saddles, n_net, n_dashpots): n_terms counts all non-zero terms, n_saddles
+    the negative ones, n_net the sum of the coefficients (the number of separate contact
+    patches: one per sphere on a flat, convex or gently folded surface), n_dashpots the
+    exported dashpots (0 without dexp).
     """
     for q in range(n_touched):
         i = touched[q]
@@ -292,6 +297,9 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     e_el = 0.0
     nh_off[0] = 0
     ntri = tc.shape[0]
+    dP, dW, dI, dN = dashpot_views(dsf, dsi)
+    nd = 0              # exported dashpots
+    ne = 0              # their node entries
     for s in range(ns):
         r = sph_r[s]
         r2 = r * r
@@ -549,8 +557,22 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             if Fd < -Fel:
                 Fd = -Fel                  # a dashpot never pulls
             lam = (Fel + Fd) / Fel
-            dfac = Fd * inv
-            acc[0] += Fd * rate * dt       # >= 0
+            if dexp:
+                # the one dashpot of the patch, at the force-weighted point and weights
+                if nd == dP.shape[0] or ne + 3 * nk > dN.shape[0]:
+                    overflow = True
+                else:
+                    _dashpot_row(dP, dI, nd, ir, Px, Py, Pz, nbx, nby, nbz,
+                                 patch_dashpot(Fel, 1.0, r, ms, pr), Fel)
+                    for y in range(nk):
+                        x = gx[y]
+                        ne = _dashpot_nodes(dW, dN, ne, cnd, cw, x,
+                                            abs(cc[x] * fscr[y, 20]) * inv)
+                    dI[nd, 2] = ne
+                    nd += 1
+            else:
+                dfac = Fd * inv
+                acc[0] += Fd * rate * dt       # >= 0
         for y in range(nk):
             x = gx[y]
             c = cc[x]
@@ -590,9 +612,21 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             dl = r - gd[y]
             fe = fscr[y, 20]
             fn = lam * fe
+            fa = fe             # the normal force applied here (elastic if exported)
             if not patch:
                 fn = damped_normal(fe, dl, -vn, r, ms, pr)
-                acc[0] += c * (fn - fe) * (-vn) * dt
+                if dexp and has_dashpot(pr):
+                    if nd == dP.shape[0] or ne + 3 > dN.shape[0]:
+                        overflow = True
+                    else:
+                        _dashpot_row(dP, dI, nd, ir, gP[y, 0], gP[y, 1], gP[y, 2], nx, ny,
+                                     nz, c * patch_dashpot(fe, 1.0, r, ms, pr), c * fe)
+                        ne = _dashpot_nodes(dW, dN, ne, cnd, cw, x, 1.0)
+                        dI[nd, 2] = ne
+                        nd += 1
+                else:
+                    fa = fn
+                    acc[0] += c * (fn - fe) * (-vn) * dt
             f0, f1, f2, d_t, e_t = tangential_force(
                 fn, dl, r, vx - vn * nx, vy - vn * ny, vz - vn * nz,
                 nx, ny, nz, nh_xi[nc], pr, dt)
@@ -601,7 +635,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             net += c
             acc[1] += c * d_t
             e_el += c * (elastic_energy(fe, dl, r, pr) + e_t)
-            cf = c * (fn if not patch else fe)
+            cf = c * fa
             dd = abs(c * fe) * dfac
             Fx = cf * nx + dd * nbx + c * f0
             Fy = cf * ny + dd * nby + c * f1
@@ -632,4 +666,55 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                     overflow = True
         nh_off[s + 1] = nc
     acc[2] = e_el
-    return nc, nt, max_rate, overflow, nneg, net
+    return nc, nt, max_rate, overflow, nneg, net, nd
+
+
+# the exported dashpots (triangle_contacts with dexp): float rows dsf = [P (3), n (3), c, F_e]
+# per dashpot then one weight per node entry; int rows dsi = [rock, first entry, end entry]
+# per dashpot then one node id per entry. Capacity: cap dashpots and 3 cap entries.
+DASH_F = 8
+DASH_I = 3
+
+
+def new_dashpot_buffers(cap):
+    """(dsf, dsi) for at most cap dashpots."""
+    return np.zeros(cap * (DASH_F + 3)), np.zeros(cap * (DASH_I + 3), np.int64)
+
+
+@numba.njit(cache=True)
+def dashpot_views(dsf, dsi):
+    """(P_n_c_F (cap, 8), weights (3 cap,), rock_first_end (cap, 3), nodes (3 cap,))."""
+    cap = dsi.shape[0] // (DASH_I + 3)
+    a = cap * DASH_F
+    b = cap * DASH_I
+    return dsf[:a].reshape((cap, DASH_F)), dsf[a:], dsi[:b].reshape((cap, DASH_I)), dsi[b:]
+
+
+@numba.njit(cache=True)
+def _dashpot_row(dP, dI, k, rock, Px, Py, Pz, nx, ny, nz, c, fe):
+    """Dashpot k: on rock at P along the unit normal n (towards the rock), coefficient c
+    (N s/m), elastic normal force fe (N, >= 0: the dashpot may pull back at most that)."""
+    dP[k, 0] = Px
+    dP[k, 1] = Py
+    dP[k, 2] = Pz
+    dP[k, 3] = nx
+    dP[k, 4] = ny
+    dP[k, 5] = nz
+    dP[k, 6] = c
+    dP[k, 7] = fe
+    dI[k, 0] = rock
+    dI[k, 1] = dI[k - 1, 2] if k > 0 else 0
+
+
+@numba.njit(cache=True)
+def _dashpot_nodes(dW, dN, ne, cnd, cw, x, scale):
+    """Append the nodes of feature x with weights scale x w_k; returns the new entry count."""
+    for k in range(3):
+        node = cnd[x, k]
+        w = cw[x, k]
+        if node < 0 or w == 0.0:
+            continue
+        dN[ne] = node
+        dW[ne] = scale * w
+        ne += 1
+    return ne

@@ -13,7 +13,8 @@ import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
 from .contact_material import ContactMaterial
-from .triangle_contact import MAXC, cell_coefficients, new_scratch
+from .triangle_contact import (DASH_F, DASH_I, MAXC, cell_coefficients, new_dashpot_buffers,
+                               new_scratch)
 
 # the set's integer state sti (int64) and float state stf (float64), shared with the compiled
 # step (dem.system_step): one small array each instead of a dozen scalar arguments
@@ -26,7 +27,9 @@ I_CONTACTS = 5      # last step: sum of the terms' coefficients (separate contac
 I_TERMS = 6         # last step: all non-zero contact terms
 I_SADDLES = 7       # last step: negative (saddle) terms
 I_REBUILDS = 8      # pair-list builds so far
-N_STI = 9
+I_EXPORT = 9        # 1: the normal dashpots are exported, not applied (export_dashpots)
+I_DASHPOTS = 10     # last step: exported dashpots
+N_STI = 11
 F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
 F_SKIN = 4          # the skin the pair list was built with (m)
 F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
@@ -43,6 +46,10 @@ class _KernelData:
     def __init__(self, triangles, n_nodes):
         self.tc = np.ascontiguousarray(np.hstack([triangles, cell_coefficients(triangles, n_nodes)]))
         self.iw, self.fw = new_scratch(n_nodes, triangles.shape[0])
+
+
+_NO_DASHPOTS = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)), np.zeros(0), np.zeros(0),
+                np.zeros(1, np.int64), np.zeros(0, np.int64), np.zeros(0))
 
 
 def _state(i, doc, kind=int):
@@ -210,6 +217,11 @@ class TriangleSet:
         self._hkey = np.zeros((2, 0, 5), np.int64)
         self._hf = np.zeros((2, 0, 7))
         self._touch = np.zeros((2, 0), np.int64)
+        self._dsf, self._dsi = new_dashpot_buffers(0)
+        self._sti[I_DASHPOTS] = 0
+        # (n_rocks, 3) N: the exported dashpots' force on each rock during the current step,
+        # given to the rocks as impulses by the caller (empty: none; for partner_forces)
+        self.rock_dashpot_force = np.zeros((0, 3))
         self.node_force[:] = 0.0
         self._replaced()
 
@@ -237,6 +249,10 @@ class TriangleSet:
             f2 = np.zeros((2, cap, 7))
             f2[:, :self._hf.shape[1]] = self._hf
             self._hkey, self._hf = k2, f2
+        if self._dsi.shape[0] < cap * (DASH_I + 3):
+            # exported dashpots: at most one per term (their contents are rewritten every step)
+            self._dsf, self._dsi = new_dashpot_buffers(cap)
+            self._sti[I_DASHPOTS] = 0
         if self._touch.shape[1] < 3 * cap:
             t2 = np.zeros((2, 3 * cap), np.int64)
             t2[:, :self._touch.shape[1]] = self._touch
@@ -256,7 +272,7 @@ class TriangleSet:
             v.flags.writeable = False
             self._args = (x, v, k.tc, self._pairbuf, self._nodal, self._hoff,
                           self._hkey, self._hf, self._touch, k.iw, k.fw, self.par, self._sti,
-                          self._stf, self._s_ref)
+                          self._stf, self._s_ref, self._dsf, self._dsi)
         return self._args
 
     def overflow_error(self):
@@ -273,6 +289,41 @@ class TriangleSet:
                             "last step (J).", float)
     work_on_nodes = _state(F_ACC + 3, "Work done by the contact forces on the nodes so far, "
                            "sum node_force . v dt (J).", float)
+
+    @property
+    def export_dashpots(self):
+        """True: the contacts' normal dashpots are not applied by the DEM step but listed
+        (`dashpots`) for a caller that solves them itself and then books their energy
+        (`book_dashpots`) and hands the rocks their share (DemSystem.apply_impulses)."""
+        return bool(self._sti[I_EXPORT])
+
+    @export_dashpots.setter
+    def export_dashpots(self, on):
+        self._sti[I_EXPORT] = bool(on)
+
+    def dashpots(self):
+        """The normal dashpots of the last step (with export_dashpots), copies:
+        (rock (k,), P (k, 3) m, n (k, 3), c (k,) N s/m, fe (k,) N, first (k + 1,), nodes (e,),
+        weights (e,)). Dashpot j acts on rock[j] at P[j] along the unit normal n[j] (towards
+        the rock) with force c[j] x (approach rate), never pulling by more than fe[j] (the
+        total normal force stays >= 0); the surface's velocity at P is sum w v over its node
+        entries first[j]:first[j+1] (the rock gets +F n, node i -w_i F n)."""
+        k = int(self._sti[I_DASHPOTS])
+        if not k:
+            return _NO_DASHPOTS
+        cap = self._dsi.shape[0] // (DASH_I + 3)
+        dP = self._dsf[:cap * DASH_F].reshape(cap, DASH_F)[:k].copy()
+        dI = self._dsi[:cap * DASH_I].reshape(cap, DASH_I)[:k]
+        e = int(dI[k - 1, 2])
+        first = np.zeros(k + 1, np.int64)
+        first[1:] = dI[:, 2]
+        return (dI[:, 0].copy(), dP[:, 0:3], dP[:, 3:6], dP[:, 6], dP[:, 7], first,
+                self._dsi[cap * DASH_I:cap * DASH_I + e].copy(), self._dsf[cap * DASH_F:cap * DASH_F + e].copy())
+
+    def book_dashpots(self, dissipated, work_on_nodes):
+        """Add the exported dashpots' dissipation and their work on the nodes [J]."""
+        self._stf[F_ACC] += dissipated
+        self._stf[F_ACC + 3] += work_on_nodes
 
     def touched_nodes(self):
         """Ids of the nodes that received a contact force in the last step (may repeat)."""

@@ -80,3 +80,28 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     red[4] = r4
     red[5] = r5
     red[6] = r6
+
+
+@njit(cache=True)
+def cd_predict(dofs, f_grav, f_load, f_ext, f_int, inv_m, free, v, dt, alpha, started, out):
+    """At the owned flat dofs `dofs`, the step's map v_n+1/2 = v0 + g df for a force df added
+    to f_ext there (the same formulas as cd_update): out[0] = the half-step velocity before
+    the step as the work sums take it (0 on the first step), out[1] = v0, out[2] = g [m/(N s)];
+    v0 = g = 0 on held dofs."""
+    c1 = 1.0 - 0.5 * alpha * dt
+    ic2 = 1.0 / (1.0 + 0.5 * alpha * dt)
+    for j in range(dofs.shape[0]):
+        i = dofs[j]
+        a = (((f_grav[i] + f_load[i]) + f_ext[i]) - f_int[i]) * inv_m[i]
+        vi = v[i]
+        if not started:
+            out[0, j] = 0.0
+            out[1, j] = vi + 0.5 * dt * (a - alpha * vi)
+            out[2, j] = 0.5 * dt * inv_m[i]
+        else:
+            out[0, j] = vi
+            out[1, j] = (vi * c1 + a * dt) * ic2
+            out[2, j] = dt * inv_m[i] * ic2
+        if not free[i]:
+            out[1, j] = 0.0
+            out[2, j] = 0.0

@@ -15,7 +15,7 @@ trapezoid rule in displacement increments, so the balance closes to O(dt^2).
 import numpy as np
 from mpi4py import MPI
 
-from .central_difference import cd_update
+from .central_difference import cd_predict, cd_update
 from .component import check as check_component
 from .nodal_state import NodalState
 
@@ -180,6 +180,27 @@ class Structure:
     def step(self, dt):
         """Advance one step of dt [s] (collective). Returns nothing; see `energies`."""
         self.internal_force()
+        self._advance(dt)
+
+    def predict(self, dt, dofs):
+        """After `internal_force()`, at the owned flat dofs `dofs` (int64): an array (3, len)
+        of v_prev, v0, g [m/s, m/s, m/(N s)] with which this step gives v_n+1/2 = v0 + g * df
+        for a force df added to f_ext there (the map of `begin_step`, at those dofs only);
+        v_prev the half-step velocity before the step as the work sums take it (0 on the
+        first step)."""
+        st = self.state
+        out = np.empty((3, len(dofs)))
+        cd_predict(dofs, self.f_grav, self.f_load, st.f_ext, st.f_int, self.inv_m, self.free, st.v,
+                   dt, self.damping, self._started, out)
+        return out
+
+    @property
+    def started(self):
+        """False before the first step of a run (a half step from v_0, see the module)."""
+        return self._started
+
+    def advance(self, dt):
+        """The step after `internal_force()` (and any change of f_ext): `step` = both."""
         self._advance(dt)
 
     def _advance(self, dt):

@@ -70,23 +70,28 @@ def test_sphere_dropped_on_a_plane_impulse_is_the_momentum_change(tmp_path):
     assert np.abs(np.array([c[k][-1] for k in ("Jx", "Jy", "Jz")]) - J).max() <= 1e-8 * np.linalg.norm(J)
 
 
-def test_sphere_on_net_partner_force_is_minus_the_node_forces(tmp_path):
-    """The net's share = minus the sum of the DEM's node forces at every step, and it is the
-    whole contact force on the rock (its only partner); in a run, the rock's momentum change
-    is J_net + m g t."""
+@pytest.mark.parametrize("dashpot", ["explicit", "implicit"])
+def test_sphere_on_net_partner_force_is_minus_the_node_forces(tmp_path, dashpot):
+    """The net's share = minus the sum of the forces on the nodes at every step (the DEM's
+    node forces, plus with the implicit net dashpot the dashpots' -F n, whose +F n the rock
+    gets as an impulse: rock_dashpot_force), and it is the whole contact force on the rock
+    (its only partner); in a run, the rock's momentum change is J_net + m g t."""
     scene = os.path.join(ROOT, "demos", "sphere_on_net.toml")
-    sim = Simulation(load_scene(scene, QUIET + ["mesh.divisions=[10,10]"]), out=None)
+    mode = [f"coupling.net_dashpot={dashpot}"]
+    sim = Simulation(load_scene(scene, QUIET + ["mesh.divisions=[10,10]"] + mode), out=None)
     dem = sim.dem
+    ts = dem.triangle_sets[sim.net_set]
     seen = 0
     try:
         for _ in range(int(0.3 / sim.dt)):
             sim.weak_step()
             parts = dem.partner_forces()
-            fn = dem.triangle_node_forces(sim.net_set).sum(axis=0)
+            fd = ts.rock_dashpot_force[0] if len(ts.rock_dashpot_force) else np.zeros(3)
+            fn = dem.triangle_node_forces(sim.net_set).sum(axis=0) - fd
             if parts:
                 assert [(i, n) for i, n, _ in parts] == [(0, "net")]
                 assert np.abs(parts[0][2] + fn).max() <= 1e-12 * np.abs(fn).max()
-                contact = dem.force[0] - dem.mass[0] * dem.gravity
+                contact = dem.force[0] - dem.mass[0] * dem.gravity + fd
                 assert np.abs(parts[0][2] - contact).max() <= 1e-9 * np.abs(contact).max()
                 seen += 1
             else:
@@ -94,19 +99,22 @@ def test_sphere_on_net_partner_force_is_minus_the_node_forces(tmp_path):
     finally:
         sim.destroy()
     assert seen > 100
-    sim = Simulation(load_scene(scene, QUIET + ["mesh.divisions=[10,10]", "time.end=0.35"]), out=str(tmp_path / "out"))
+    sim = Simulation(load_scene(scene, QUIET + ["mesh.divisions=[10,10]", "time.end=0.35"] + mode),
+                     out=str(tmp_path / "out"))
     try:
         s = sim.run(progress=False)
         g, m, h = sim.dem.gravity.copy(), sim.dem.mass[0], sim.dt / sim.subcycles
         F_end = sim.dem.partner_forces()[0][2]
+        fd = sim.dem.triangle_sets[sim.net_set].rock_dashpot_force
+        F_end_verlet = F_end - (fd[0] if len(fd) else 0.0)
     finally:
         sim.destroy()
     J = np.array(s["contact_impulses"]["sphere|net"])
     dp = m * (np.array(s["final_velocities"]["sphere"]) - [0.0, -2.0, 0.0]) - m * g * s["simulated_s"]
     # the rock is still on the net at the end: J books its last contact force as F h, velocity
-    # Verlet has given it h/2 of it so far
+    # Verlet has given it h/2 of its own part so far (an impulse is given whole at the start)
     assert np.linalg.norm(F_end) > 100.0
-    assert np.abs(J - dp - 0.5 * h * F_end).max() <= 1e-9 * np.linalg.norm(dp)
+    assert np.abs(J - dp - 0.5 * h * F_end_verlet).max() <= 1e-9 * np.linalg.norm(dp)
     c = read_csv(tmp_path / "out" / "contacts.csv")
     assert J[1] > m * 2.0 and set(c["partner"]) == {"net"}
 

@@ -218,16 +218,17 @@ def test_weak_and_strong_agree_at_small_dt(tmp_path):
 
 
 def test_strong_stable_where_weak_blows_up(tmp_path):
-    """Stiff contact (E = 3e10): the contact-net-node limit is ~2.8e-5 s, the net's own
-    ~3.4e-4 s. At dt = 1e-4 (3.5x the contact limit) the weak scheme blows up; the strong one
-    stays bounded, conserves energy to < 2 % and rebounds like a fine weak run (dt = 2e-5)."""
+    """Stiff contact (E = 3e10): the explicit net dashpot's contact-net-node limit is ~2.8e-5
+    s, the net's own ~3.4e-4 s. At dt = 1e-4 (3.5x the contact limit) the weak scheme with the
+    explicit dashpot blows up; the strong one stays bounded, conserves energy to < 2 % and
+    rebounds like a fine weak run (dt = 2e-5)."""
     dt = 1e-4
-    w = _run(tmp_path, STIFF + [f"time.dt={dt}"], name="weak")
+    w = _run(tmp_path, STIFF + [f"time.dt={dt}", "coupling.net_dashpot=explicit"], name="weak")
     assert w["limit"] < dt / 3 and dt < 0.5 * w["structure_dt"]
     blew = w["stopped"] is not None or w["summary"]["max_energy_balance_error"] > 0.5
     assert blew, w["summary"]
     st = _run(tmp_path, STIFF + [f"time.dt={dt}"], strong=True, name="strong")
-    ref = _run(tmp_path, STIFF + ["time.dt=2e-5"], name="ref")        # weak below the limit
+    ref = _run(tmp_path, STIFF + ["time.dt=2e-5", "coupling.net_dashpot=explicit"], name="ref")   # weak, below the limit
     assert ref["stopped"] is None and st["stopped"] is None
     assert st["summary"]["max_energy_balance_error"] < 0.02
     assert np.isfinite(st["pos"]).all()

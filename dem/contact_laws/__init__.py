@@ -39,7 +39,9 @@ class LawFunctions(NamedTuple):
     damped_normal(fe, delta, rate, R, ms, par) -> the normal force with the dashpot (N);
     has_dashpot(par) -> bool;
     patch_dashpot(F, rate, R, ms, par) -> the dashpot force (N) of the contact whose elastic
-        force is F, at approach rate `rate` (the kernel clips it so it never pulls);
+        force is F, at approach rate `rate` (the kernel clips it so it never pulls); linear
+        in rate (patch_dashpot(F, 1, ...) is the coefficient the coupling's implicit net
+        dashpot takes);
     tangential_force(fn, delta, R, vt0, vt1, vt2, n0, n1, n2, xi, par, dt)
         -> (Ft0, Ft1, Ft2, dissipated friction, stored tangential energy), as in `force`.
     A new law is best written so that `force` is composed of the pieces (then the point and
@@ -87,6 +89,11 @@ class ContactLaw:
         stiffness at the larger of the impact's peak overlap (speed m/s) and `overlap` (m);
         the law's dashpot shortens it to (2/omega)(sqrt(1 + xi^2) - xi)."""
         raise NotImplementedError
+
+    # optional: node_contact_spring(rock, net, R, m_rock, speed, overlap) -> (k, c), the
+    # largest normal stiffness k (N/m) of that contact (as in node_contact_dt) and the dashpot
+    # coefficient c (N s/m) there; with it the coupling's implicit net dashpot
+    # (coupling.net_dashpot) bounds its step, without it the explicit node_contact_dt is used.
 
     @property
     def kernels(self):

@@ -247,6 +247,11 @@ class HertzMindlin(ContactLaw):
         dmax = hertz_max_overlap(R, Es, ms, speed)
         return 2.0 * Es * math.sqrt(R * dmax)
 
+    def node_contact_spring(self, rock, net, R, m_rock, speed, overlap):
+        Es = effective_young(rock, net)
+        k = 2.0 * Es * math.sqrt(R * max(hertz_max_overlap(R, Es, m_rock, speed), overlap))
+        return k, 2.0 * damping_ratio(rock.restitution) * math.sqrt(m_rock * k)
+
     def node_contact_dt(self, rock, net, R, m_rock, m_node, speed, overlap):
         Es = effective_young(rock, net)
         # a rock that starts overlapping the net is at least that deep in contact

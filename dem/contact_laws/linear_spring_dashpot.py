@@ -99,6 +99,9 @@ class LinearSpringDashpot(ContactLaw):
     def peak_stiffness(self, m1, m2, R, ms, speed):
         return self.kn
 
+    def node_contact_spring(self, rock, net, R, m_rock, speed, overlap):
+        return self.kn, 2.0 * damping_ratio(pair_friction_restitution(rock, net)[1]) * math.sqrt(m_rock * self.kn)
+
     def node_contact_dt(self, rock, net, R, m_rock, m_node, speed, overlap):
         omega = math.sqrt(self.kn * (1.0 / m_rock + 1.0 / m_node))
         m_eff = 1.0 / (1.0 / m_rock + 1.0 / m_node)

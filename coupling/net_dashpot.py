@@ -1,0 +1,295 @@
+"""The contact dashpots between rocks and the net, implicit in the net's node velocities.
+
+Why: the normal dashpot c = 2 gamma sqrt(m_rock k) of a rock on the net acts on net nodes of
+mass m ~ h^2 (h the mesh size). Applied explicitly (the DEM evaluates it with the nodes' last
+velocities) it is stable only for dt < ~2 m / c, which shrinks like h^2 and, on fine nets,
+sets the coupled step far below the net's own stable step (~h).
+
+Scheme. The weak step is the structure's explicit step t_n -> t_n+1 with the contact force of
+t_n, then the DEM's. The DEM exports each contact's dashpot instead of applying it
+(TriangleSet.export_dashpots): a rock, a point P, a unit normal n (towards the rock), a
+coefficient c [N s/m], its elastic normal force f_e [N] and node weights w_i (P = sum w_i x_i).
+Its force on the rock is F n with F = c r, r = n . (u - v_r) the approach rate, u = sum w_i v_i
+the net's velocity at P and v_r the rock's (centre + spin) at P at t_n; the nodes get -w_i F n.
+
+In the structure step the central-difference update is affine in the node force:
+v_n+1/2 = v0 + g f (Structure.predict: v0 with every other force, g = dt / m per dof). Taking
+the dashpot at the END velocity (backward Euler in the node velocity, the rock's velocity
+explicit) gives for the K dashpots of the step
+
+    r_k = r0_k - sum_l B_kl F_l,    F_k = c_k r_k,    B_kl = sum_i w_ki w_li n_k . G_i n_l
+
+with r0 the rate at v0 and G_i = diag(g) of node i, i.e. the symmetric positive definite system
+(C^-1 + B) F = r0, with the clip F_k >= -f_e,k (a dashpot never pulls the contact into
+tension), solved exactly by an active set (K is a handful). The node forces -w F n enter this
+step's f_ext; the rocks receive +F n dt at P as an impulse at the start of their DEM step over
+the same interval, spread evenly over its sub-steps (DemSystem.apply_impulses). Action =
+reaction at the same point P in the same interval: the linear and angular momentum of rock +
+net are conserved to round-off, as with the explicit dashpot.
+
+Stability: for one node of mass m with contact stiffness k (plus the net's K) and the dashpot
+implicit, central difference in step with the rock is stable for dt^2 (k + K) <= 4 m + 2 c dt
+(the amplification matrix of v+ = (m v - dt k x)/(m + c dt), x+ = x + dt v+), so as m -> 0
+the bound tends to a multiple of c / (k + K), independent of the node mass: the overdamped
+light node follows the rock. The staggered scheme gives the net the rock's elastic force one
+step late, which costs a factor 4 (measured, E_DE = 3e10, 8 x 8 net: unstable at dt k / c =
+0.69, 3 % energy error at 0.46, 0.3 % at 0.29), so TimeStepPolicy bounds it by
+dt^2 (k + K) <= 4 m + c dt / 2 ("contact-net node"), and by 50 steps per rock-net contact
+("contact-net resolution"). Consistency: as m / (c dt) -> 0 the update tends to the
+massless-node balance c r = (the node's other forces), the physical limit, so the dashpot's
+dissipation c r^2 is right where the explicit dashpot would have to resolve the node's time
+m / c.
+
+Energy: the dissipation of step n, dt sum_k F_k n_k . (u_mid,k - v_r,k) with u_mid the
+trapezoid (mean of the half-step velocities) the structure uses for its work, is added to the
+net triangle set's normal-dashpot dissipation (energy.csv dissipated_contact_normal) and the
+work on the nodes, -dt sum_k F_k n_k . u_mid,k, to its work_on_nodes.
+
+Under MPI every rank solves the same small system: the nodes' v0, g and half-step velocities
+are gathered by one allreduce (each dof has one owner, the others add zero).
+"""
+import math
+
+import numba
+import numpy as np
+
+
+class NetDashpots:
+    """The implicit net dashpots of a weakly coupled run. State: none between steps (the
+    dashpots of a step are the DEM's exported list, part of the DEM's state; the impulses
+    computed by a structure step are consumed by the DEM step that follows it)."""
+
+    def __init__(self, sim):
+        self.structure, self.dem, self.itf = sim.structure, sim.dem, sim.interface
+        self.ts = sim.dem.triangle_sets[sim.net_set]
+        self.ts.export_dashpots = True
+        self.comm = self.structure.state.comm
+        self._loc_of = self.itf._loc_of                      # (n, 3) owned flat dofs, -1 elsewhere
+        self._slot = np.full(len(self.itf.nodes), -1, np.int64)
+        self._impulses = None
+        self.last = (0, 0.0)        # (dashpots, dissipation [J]) of the last structure step
+        self._half = (0.0, 0.0)     # half the last step's work on the rocks, dissipation [J]
+
+    def structure_step(self, dt):
+        """The structure t_n -> t_n+1 with the dashpots of t_n implicit (collective)."""
+        s = self.structure
+        rock, P, n, c, fe, first, nodes, w = self.ts.dashpots()
+        if not len(rock):
+            s.step(dt)
+            self._impulses, self.last, self._half = None, (0, 0.0), (0.0, 0.0)
+            return
+        s.internal_force()
+        uniq, inv = unique_nodes(nodes, self._slot)
+        vp, v0, g = self._gather(s, dt, uniq)
+        d = self.dem
+        F = np.empty(len(rock))
+        f = np.empty_like(v0)
+        # the structure's first step is a half step (v_0 -> v_1/2): the nodes then take half
+        # the impulse of a step, and so must the rocks
+        h = dt if s.started else 0.5 * dt
+        work_nodes, work_rock = implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P,
+                                                  d.pos, d.vel, d.omega, d.force, d.mass, dt, h,
+                                                  F, f)
+        f_ext = s.state.f_ext
+        dofs, rows = self._dofs, self._rows
+        keep = f_ext[dofs]
+        f_ext[dofs] += f.reshape(-1)[rows]
+        s.advance(dt)
+        f_ext[dofs] = keep                                 # bit for bit the DEM's force again
+        dissipated = -(work_nodes + work_rock)
+        self.ts.book_dashpots(dissipated, work_nodes)
+        self._impulses = (rock, P, (F * h)[:, None] * n)
+        self.last = (len(rock), dissipated)
+        self._half = (0.5 * work_rock, 0.5 * dissipated)
+
+    def energies_at_step_start(self, dem_e):
+        """The DEM's energies of t_n (a dict of DemSystem.energy_balance, taken before this
+        step) as the structure's are: its kinetic energy uses v_n, the mean of the half-step
+        velocities, so it holds half of this step's dashpot work on the nodes; the rocks get
+        half of theirs and the dissipation half of this step's (a copy; dem_e unchanged)."""
+        k, d = self._half
+        if not (k or d):
+            return dem_e
+        out = dict(dem_e)
+        out["kinetic"] += k
+        out["dissipated"] += d
+        out["dissipated_normal"] += d
+        return out
+
+    def take_impulses(self):
+        """(rock, P, J) of the last structure step for the DEM step that follows (once)."""
+        imp, self._impulses = self._impulses, None
+        return imp
+
+    def _gather(self, s, dt, uniq):
+        """(v_prev, v0, g), each (U, 3), at the interface nodes uniq on every rank; keeps
+        _dofs (the owned flat dofs) and _rows (their entries in a flat (U, 3) array)."""
+        loc = self._loc_of[uniq].reshape(-1)               # -1: not owned here
+        rows = np.nonzero(loc >= 0)[0] if self.comm.size > 1 else np.arange(len(loc))
+        self._dofs, self._rows = loc[rows], rows
+        pred = s.predict(dt, self._dofs)
+        if self.comm.size > 1:
+            vals = np.zeros((3, len(loc)))
+            vals[:, rows] = pred
+            pred = self.comm.allreduce(vals)
+        pred = pred.reshape(3, -1, 3)
+        return pred[0], pred[1], pred[2]
+
+
+@numba.njit(cache=True)
+def unique_nodes(nodes, slot):
+    """(the distinct node ids of `nodes` in first-seen order, each entry's index among them);
+    slot (n_interface_nodes,) all -1 on entry and on return."""
+    uniq = np.empty(nodes.shape[0], np.int64)
+    inv = np.empty(nodes.shape[0], np.int64)
+    m = 0
+    for e in range(nodes.shape[0]):
+        i = nodes[e]
+        if slot[i] < 0:
+            slot[i] = m
+            uniq[m] = i
+            m += 1
+        inv[e] = slot[i]
+    for j in range(m):
+        slot[uniq[j]] = -1
+    return uniq[:m], inv
+
+
+@numba.njit(cache=True)
+def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P, pos, vel, omega, force, mass,
+                      dt, h, F, f):
+    """The step's dashpot forces (module docstring). Dashpot k: node entries first[k]:first[k+1]
+    (inv: the entry's node among the U nodes, w its weight), normal n[k], coefficient c[k]
+    [N s/m], clip fe[k] [N], rock rock[k] at P[k]; vp, v0, g (U, 3): the nodes' velocity before
+    the step, the step's velocity without the dashpots and dv/df [m/(N s)]; pos, vel, omega,
+    force, mass: the rocks at t_n; h [s]: how long the rocks take F (dt, or dt / 2 on the
+    structure's first step, as the nodes do). Out: F (K,) [N, on the rock along n], f (U, 3)
+    [N, on the nodes]. Returns (work on the nodes, work on the rocks) [J] over the step."""
+    K = c.shape[0]
+    U = v0.shape[0]
+    W = np.zeros((K, U))
+    for k in range(K):
+        for e in range(first[k], first[k + 1]):
+            W[k, inv[e]] += w[e]
+    vr = np.empty(K)                     # n . the rock's velocity at P, t_n+1/2, no dashpots
+    r0 = np.empty(K)                     # approach rate at v0
+    for k in range(K):
+        i = rock[k]
+        rx = P[k, 0] - pos[i, 0]
+        ry = P[k, 1] - pos[i, 1]
+        rz = P[k, 2] - pos[i, 2]
+        a = 0.5 * h / mass[i]
+        ux = vel[i, 0] + a * force[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry
+        uy = vel[i, 1] + a * force[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz
+        uz = vel[i, 2] + a * force[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx
+        vr[k] = n[k, 0] * ux + n[k, 1] * uy + n[k, 2] * uz
+        s = 0.0
+        for u in range(U):
+            if W[k, u] != 0.0:
+                s += W[k, u] * (n[k, 0] * v0[u, 0] + n[k, 1] * v0[u, 1] + n[k, 2] * v0[u, 2])
+        r0[k] = s - vr[k]
+    # A = C^-1 + B: B_kl = sum_u W_ku W_lu n_k . diag(g_u) n_l (the nodes at the half step)
+    # + n_k . n_l dt / (2 m) for dashpots on the same rock (its centre at the half step)
+    A = np.zeros((K, K))
+    for k in range(K):
+        A[k, k] = 1.0 / c[k]
+        for l in range(K):
+            b = 0.0
+            for u in range(U):
+                if W[k, u] != 0.0 and W[l, u] != 0.0:
+                    b += W[k, u] * W[l, u] * (n[k, 0] * g[u, 0] * n[l, 0] + n[k, 1] * g[u, 1] * n[l, 1]
+                                              + n[k, 2] * g[u, 2] * n[l, 2])
+            if rock[k] == rock[l]:
+                b += 0.5 * h / mass[rock[k]] * (n[k, 0] * n[l, 0] + n[k, 1] * n[l, 1] + n[k, 2] * n[l, 2])
+            A[k, l] += b
+    clipped_solve(A, r0, -fe, F)
+    for u in range(U):
+        for a in range(3):
+            f[u, a] = 0.0
+    work_r = 0.0
+    for k in range(K):
+        for u in range(U):
+            wk = W[k, u]
+            if wk == 0.0:
+                continue
+            for a in range(3):
+                f[u, a] -= wk * F[k] * n[k, a]
+        # the rock's mean velocity along n over the step, its own dashpots' half included
+        dv = 0.0
+        for l in range(K):
+            if rock[l] == rock[k]:
+                dv += F[l] * (n[k, 0] * n[l, 0] + n[k, 1] * n[l, 1] + n[k, 2] * n[l, 2])
+        work_r += h * F[k] * (vr[k] + 0.5 * h * dv / mass[rock[k]])
+    work_n = 0.0
+    for u in range(U):
+        for a in range(3):
+            # the trapezoid velocity of the step, as the structure's work sums take it
+            work_n += dt * f[u, a] * 0.5 * (vp[u, a] + v0[u, a] + g[u, a] * f[u, a])
+    return work_n, work_r
+
+
+@numba.njit(cache=True)
+def clipped_solve(A, b, lo, x):
+    """x minimising x.A x / 2 - b.x subject to x >= lo, A symmetric positive definite (the
+    dashpot forces: A x = b where x > lo, A x >= b where x = lo): exact active set, at most
+    4 K + 4 passes (then x is projected onto x >= lo)."""
+    K = b.shape[0]
+    free = np.ones(K, np.bool_)
+    for _ in range(4 * K + 4):
+        _solve_free(A, b, lo, free, x)
+        changed = False
+        for k in range(K):
+            if free[k] and x[k] < lo[k]:
+                free[k] = False
+                changed = True
+        if changed:
+            continue
+        for k in range(K):
+            if not free[k]:
+                gk = -b[k]
+                for l in range(K):
+                    gk += A[k, l] * x[l]
+                if gk < 0.0:
+                    free[k] = True
+                    changed = True
+        if not changed:
+            return
+    for k in range(K):
+        x[k] = max(x[k], lo[k])
+
+
+@numba.njit(cache=True)
+def _solve_free(A, b, lo, free, x):
+    """x = lo on the bound entries, A_ff x_f = b_f - A_fb lo_b on the free ones (Cholesky)."""
+    K = b.shape[0]
+    idx = np.nonzero(free)[0]
+    m = idx.shape[0]
+    for k in range(K):
+        x[k] = lo[k]
+    if m == 0:
+        return
+    L = np.zeros((m, m))
+    y = np.empty(m)
+    for p in range(m):
+        s = b[idx[p]]
+        for k in range(K):
+            if not free[k]:
+                s -= A[idx[p], k] * lo[k]
+        y[p] = s
+        for q in range(p + 1):
+            t = A[idx[p], idx[q]]
+            for r in range(q):
+                t -= L[p, r] * L[q, r]
+            L[p, q] = math.sqrt(t) if p == q else t / L[q, q]
+    for p in range(m):                   # L z = y
+        s = y[p]
+        for r in range(p):
+            s -= L[p, r] * y[r]
+        y[p] = s / L[p, p]
+    for p in range(m - 1, -1, -1):       # L^T x = z
+        s = y[p]
+        for r in range(p + 1, m):
+            s -= L[r, p] * y[r]
+        y[p] = s / L[p, p]
+    for p in range(m):
+        x[idx[p]] = y[p]
