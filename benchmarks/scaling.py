@@ -12,8 +12,8 @@ simulated second between consecutive sizes, p in cost ~ N^p (N = triangles).
 
 Run: .venv/bin/python benchmarks/scaling.py [--sizes 22,50,100,158] [--steps 100] [--repeats 5]
      (under mpirun -n 2 each size runs on 2 ranks: the child is the MPI job)
-Prints a table and, last, one JSON line {"sizes": [...], "growth_exponents": [...], "machine",
-"ranks"}.
+Prints a table and, last, one JSON line {"sizes": [...], "growth_exponents": [...],
+"growth_exponent_second_to_last" (from the second size to the last), "machine", "ranks"}.
 """
 import argparse
 import json
@@ -100,12 +100,19 @@ def main():
         print(f"{r['triangles']:>9} {r['nodes']:>7} {r['dt']:>9.3g} {r['dt_over_net']:>9.3f} "
               f"{r['coupled_step_ms']:>10.3f} {r['structure_step_ms']:>12.3f} {r['wall_per_simulated_s']:>10.1f} "
               f"{r['peak_rss_mb']:>8.0f} {r['near_nodes']:>10}  {r['binding_limit']}")
-    growth = [round(float(np.log(b["wall_per_simulated_s"] / a["wall_per_simulated_s"]) /
-                          np.log(b["triangles"] / a["triangles"])), 2) for a, b in zip(rows, rows[1:])]
+    def exponent(a, b):
+        return round(float(np.log(b["wall_per_simulated_s"] / a["wall_per_simulated_s"]) /
+                           np.log(b["triangles"] / a["triangles"])), 2)
+    growth = [exponent(a, b) for a, b in zip(rows, rows[1:])]
     for (a, b), p in zip(zip(rows, rows[1:]), growth):
         print(f"cost growth {a['triangles']} -> {b['triangles']} triangles: N^{p}")
+    # the issue's figure: from the second size (~5 000 triangles) to the last (~50 000)
+    overall = exponent(rows[1], rows[-1]) if len(rows) > 2 else None
+    if overall is not None:
+        print(f"cost growth {rows[1]['triangles']} -> {rows[-1]['triangles']} triangles: N^{overall}")
     from benchmarks._machine import machine
-    print(json.dumps({"sizes": rows, "growth_exponents": growth, "machine": machine(), "ranks": ranks}))
+    print(json.dumps({"sizes": rows, "growth_exponents": growth, "growth_exponent_second_to_last": overall,
+                      "machine": machine(), "ranks": ranks}))
 
 
 if __name__ == "__main__":

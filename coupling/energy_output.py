@@ -141,8 +141,12 @@ def check_balance(sim, err, cols, prev, step, t, warned):
     k = int(np.argmax(np.abs(np.subtract(cols, prev))))
     what = f"{ENERGY_NAMES[k]} changed most ({prev[k]:.4g} -> {cols[k]:.4g} J)"
     if abs(err) >= ch["balance_stop"]:
+        hint = ""
+        if sim.net_dashpot is not None:
+            hint = ("; a rock sunk into a fine net deeper than its elements is not stable yet with "
+                    "the implicit net dashpot (docs/limits.md): try coupling.net_dashpot = \"explicit\"")
         raise RunStopped(f"energy balance error {err:+.3g} at step {step} (t = {t:.6g} s) exceeds "
-                         f"checks.balance_stop = {ch['balance_stop']:g}; {what}")
+                         f"checks.balance_stop = {ch['balance_stop']:g}; {what}{hint}")
     if not warned and sim.rank == 0:
         warned.append(step)
         print(f"rockfall: warning: energy balance error {err:+.3g} at step {step} (t = {t:.6g} s) "
