@@ -67,7 +67,6 @@ class NetDashpots:
         self._loc_of = self.itf._loc_of                      # (n, 3) owned flat dofs, -1 elsewhere
         self._slot = np.full(len(self.itf.nodes), -1, np.int64)
         self._impulses = None
-        self.last = (0, 0.0)        # (dashpots, dissipation [J]) of the last structure step
         self._half = (0.0, 0.0)     # half the last step's work on the rocks, dissipation [J]
 
     def structure_step(self, dt):
@@ -76,7 +75,7 @@ class NetDashpots:
         rock, P, n, c, fe, first, nodes, w = self.ts.dashpots()
         if not len(rock):
             s.step(dt)
-            self._impulses, self.last, self._half = None, (0, 0.0), (0.0, 0.0)
+            self._impulses, self._half = None, (0.0, 0.0)
             return
         s.internal_force()
         uniq, inv = unique_nodes(nodes, self._slot)
@@ -99,7 +98,6 @@ class NetDashpots:
         dissipated = -(work_nodes + work_rock)
         self.ts.book_dashpots(dissipated, work_nodes)
         self._impulses = (rock, P, (F * h)[:, None] * n)
-        self.last = (len(rock), dissipated)
         self._half = (0.5 * work_rock, 0.5 * dissipated)
 
     def energies_at_step_start(self, dem_e):
