@@ -143,9 +143,8 @@ def check_balance(sim, err, cols, prev, step, t, warned):
     if abs(err) >= ch["balance_stop"]:
         hint = ""
         if sim.net_dashpot is not None:
-            hint = ("; a rock sunk into a fine net deeper than its elements can need a smaller step "
-                    "than the net's own (docs/limits.md): lower time.dt or set "
-                    "coupling.net_dashpot = \"explicit\"")
+            hint = ("; on fine nets the implicit net dashpot can be unstable (docs/limits.md): set "
+                    "coupling.net_dashpot = \"explicit\" or lower time.dt")
         raise RunStopped(f"energy balance error {err:+.3g} at step {step} (t = {t:.6g} s) exceeds "
                          f"checks.balance_stop = {ch['balance_stop']:g}; {what}{hint}")
     if not warned and sim.rank == 0:
