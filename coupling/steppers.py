@@ -59,7 +59,6 @@ class DemAdvance:
         f_avg /= nsub
         return f_avg
 
-
     def _note_dashpot_force(self, imp, dt):
         """The net set's rock_dashpot_force for this advance: each rock's impulses / dt [N]."""
         ts = self.dem.triangle_sets[self.net_set]
