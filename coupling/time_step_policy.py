@@ -136,13 +136,14 @@ class TimeStepPolicy:
         out = math.inf
         for i, (cl, mat, _) in enumerate(dem.rocks):
             args = (mat, net_mat, float(cl.radii.max()), cl.mass)
-            spring = getattr(dem.law, "node_contact_spring", None) if self.implicit_net_dashpot else None
+            spring = dem.law.node_contact_spring(*args, speed, float(overlap[i])) \
+                if self.implicit_net_dashpot else None
             if spring is None:
                 dt = dem.law.node_contact_dt(*args, m_node, speed, float(overlap[i]))
                 if dt_structure is not None:
                     dt = 1.0 / math.sqrt(1.0 / dt_structure ** 2 + 1.0 / dt ** 2)
             else:
-                k, c = spring(*args, speed, float(overlap[i]))
+                k, c = spring
                 dt = implicit_dashpot_dt(k, c, 1.0 / (1.0 / cl.mass + 1.0 / m_node), dt_structure)
             out = min(out, dt)
         return out

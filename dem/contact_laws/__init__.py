@@ -90,10 +90,12 @@ class ContactLaw:
         the law's dashpot shortens it to (2/omega)(sqrt(1 + xi^2) - xi)."""
         raise NotImplementedError
 
-    # optional: node_contact_spring(rock, net, R, m_rock, speed, overlap) -> (k, c), the
-    # largest normal stiffness k (N/m) of that contact (as in node_contact_dt) and the dashpot
-    # coefficient c (N s/m) there; with it the coupling's implicit net dashpot
-    # (coupling.net_dashpot) bounds its step, without it the explicit node_contact_dt is used.
+    def node_contact_spring(self, rock, net, R, m_rock, speed, overlap):
+        """(k, c): the largest normal stiffness k (N/m) of that contact (as in node_contact_dt)
+        and the dashpot coefficient c (N s/m) there, for the coupling's implicit net dashpot
+        (coupling.net_dashpot) to bound its step; None (the default) if the law cannot tell,
+        and then the explicit node_contact_dt is used."""
+        return None
 
     @property
     def kernels(self):
