@@ -86,6 +86,9 @@ def cmd_check(args):
             print(f"  stable step {k:<30s} {_fmt(v)} s")
         ratio = f" (dt / dt_net = {d['dt_over_net']:.3g}, dt_net {_fmt(d['dt_net'])} s)" if d["dt_over_net"] else ""
         print(f"  binding limit: {d['binding_limit']}{ratio}")
+        if d["sub_steps"]:
+            sub = d["sub_steps"]
+            print(f"  sub-stepped: {', '.join(sub['components'])}, {sub['n']} sub-steps of {_fmt(sub['dt'])} s per step")
         if d.get("dem_dt_recommended"):
             print(f"  DEM recommended step (contact accuracy)   {_fmt(d['dem_dt_recommended'])} s, "
                   f"{d['subcycles']} DEM sub-step(s) per step")

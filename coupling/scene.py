@@ -219,7 +219,7 @@ TABLES = {
         "max_iterations": Key("int", 20, "-", "strong coupling: iterations per step at most", Range(1, 10**4)),
         "tolerance": Key("float", 1e-8, "-", "strong coupling: relative interface residual to stop at", Range(1e-16, 1)),
         "max_residual": Key("float", 0.1, "-", "strong coupling: a step whose iterations end above this relative residual stops the run (the iteration diverged: lower time.dt)", Range(0, 1e6, lo_open=True)),
-        "subcycles": Key("float_or_str", "auto", "-", "DEM steps per structure step, or \"auto\" (from the contact step)", Range(1, 1e6)),
+        "subcycles": Key("float_or_str", "auto", "-", "DEM steps per structure step, or \"auto\" (from the contact step, and at least the sliding cables' structure.sub_steps)", Range(1, 1e6)),
         "net_dashpot": Key("str", "auto", "-", "weak scheme: the rock-net contact dashpots \"implicit\" in the net's node velocities (so light net nodes do not limit dt; \"auto\" = implicit) or \"explicit\" (applied by the DEM with the nodes' last velocities, dt limited ~ node mass); set only where rocks meet a net in the weak scheme",
                            choices=("auto", "implicit", "explicit")),
     },
@@ -237,6 +237,8 @@ TABLES = {
         "damping": Key("float", 0.0, "1/s", "mass-proportional damping alpha (force -alpha m v)", Range(0, 1e6)),
         "contact_young": Key("float", math.inf, "Pa", "the net's contact modulus for the DEM (inf: the net is a rigid wall for the contact law, as in the paper)", Range(*MODULUS, extra="or inf")),
         "contact_poisson": Key("float", 0.25, "-", "the net's contact Poisson ratio", POISSON),
+        "sub_steps": Key("float_or_str", "auto", "-", "sub-steps of the sliding cables inside each structure step (structure_fenicsx.sub_stepping): \"auto\" where a cable's own stable step is below the rest of the structure's and below dt (the cable's nodes then take ceil(dt / (time.safety x its step)) steps of their own within each step; docs/theory.md), \"off\", or an integer >= 2; not with coupling.scheme = \"strong\"", Range(1, 1e6),
+                          choices=("auto", "off")),
         "relax": Key("bool", False, "-", "find the dead-load equilibrium (dynamic relaxation) before the run", None),
         "relax_tolerance": Key("float", 1e-6, "-", "relaxation stops when max residual <= this x max applied nodal force", Range(1e-15, 1)),
         "relax_max_steps": Key("int", 200000, "-", "relaxation gives up after this many steps (an error)", Range(1, 10**8)),
@@ -473,15 +475,17 @@ def _fill(where, schema, given, fname):
             v = given[k]
             if not _type_ok(spec.kind, v):
                 raise SceneError(f"{fname}: {where}.{k}: must be {KIND_TEXT[spec.kind]} (got {_show(v)})")
-            if spec.kind == "float_or_str" and isinstance(v, str) and v != "auto":
-                raise SceneError(f"{fname}: {where}.{k}: must be a number or \"auto\" (got {_show(v)})")
+            words = spec.choices or ("auto",)    # the strings a float_or_str key takes
+            if spec.kind == "float_or_str" and isinstance(v, str) and v not in words:
+                raise SceneError(f"{fname}: {where}.{k}: must be a number or "
+                                 f"{' or '.join(f'{w!r}'.replace(chr(39), chr(34)) for w in words)} (got {_show(v)})")
             if not (k == "contact_young" and v == math.inf):
                 v, err = _convert(spec.kind, v)
                 if err:
                     raise SceneError(f"{fname}: {where}.{k}: {err}")
             if spec.kind == "float_or_str" and not isinstance(v, str) and not v > 0:
                 raise SceneError(f"{fname}: {where}.{k}: must be > 0 (got {v})")
-            if spec.choices and v not in spec.choices:
+            if spec.choices and v not in spec.choices and spec.kind != "float_or_str":
                 raise SceneError(f"{fname}: {where}.{k}: must be one of {', '.join(spec.choices)} (got {_show(v)})")
             checked = v if spec.kind != "params" else [x for x in v.values() if not isinstance(x, str)]
             if spec.check is not None and not isinstance(v, str) and v != math.inf:

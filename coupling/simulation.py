@@ -69,6 +69,9 @@ class Simulation:
         if m.dem is not None:
             self.dem_reasons = p.dem_reasons
         self.binding_limit, self.dt_net, self.dt_over_net = p.binding_limit, p.dt_net, p.dt_over_net
+        if p.sub_stepped:
+            self.structure.sub_step([c for c in self.structure.components if c.name in p.sub_stepped],
+                                    p.sub_steps)
         if p.strong:
             from .strong_coupling import StrongCoupling
             self.strong = StrongCoupling(self, scene["coupling"]["max_iterations"], scene["coupling"]["tolerance"])
@@ -155,7 +158,7 @@ class Simulation:
         elif st["relax"]:
             from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax, residual_max
             safety = sc["time"]["safety"]
-            dt_r = safety * self.limits["structure"]
+            dt_r = safety * s.stable_dt()[0]        # every component's, sub-stepped or not
             scale_to = None
             if st["relax_mass_scaling"]:
                 mem = [self.limits[f"structure:{c.name}"] for c in s.components

@@ -15,8 +15,8 @@ Limits [s] (`limits`, by name; `rockfall check` prints them and scripts parse th
 The stable step is the smallest binding limit (the strong scheme treats the contact on the
 net implicitly: its two contact limits do not bind); dt = "auto" is time.safety x it, or the
 DEM's recommended step when nothing else binds. A given dt above it is refused unless
-time.force_dt. The DEM sub-steps per structure step: enough for its recommended step, or
-coupling.subcycles.
+time.force_dt. The DEM sub-steps per structure step: enough for its recommended step and at
+least the sliding cables' sub-steps (structure.sub_steps), or coupling.subcycles.
 """
 import math
 
@@ -40,11 +40,17 @@ class TimeStepPolicy:
         sc, m = self.scene, self.model
         t = sc["time"]
         limits = {}
+        strong = self.strong = sc["coupling"]["scheme"] == "strong"
+        self.sub_stepped, self.sub_steps, per = [], 1, {}
         if m.structure is not None:
             dt_s, per = m.structure.stable_dt()
             limits.update({f"structure:{k}": v for k, v in per.items()})
             limits["structure"] = dt_s
-        strong = self.strong = sc["coupling"]["scheme"] == "strong"
+            self.sub_stepped = self._sub_step_candidates(per, strong)
+            if self.sub_stepped:
+                # the rest of the structure's step; the sub-stepped ones bound the sub-step
+                limits["structure"] = m.structure.damped_step(
+                    min([v for k, v in per.items() if k not in self.sub_stepped], default=math.inf))
         if strong and m.interface is None:
             raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
         self.implicit_net_dashpot = self._net_dashpot(strong)
@@ -53,8 +59,7 @@ class TimeStepPolicy:
             limits["structure+contact"] = self.contact_node_dt(limits["structure"])
             if self.implicit_net_dashpot:
                 limits["contact-net resolution"] = self.net_contact_resolution_dt()
-        # strong coupling treats the contact on the net implicitly: its node limit does not bind
-        binding = {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))}
+        binding = self._binding(limits)
         stable = min(binding.values()) if binding else math.inf
         self.dem_dt_recommended = None
         if m.dem is not None:
@@ -69,6 +74,12 @@ class TimeStepPolicy:
                                  f"(set by {worst}); lower it, use \"auto\", or set time.force_dt = true")
         if dt > t["end"]:
             dt = t["end"]
+        if not self._choose_sub_steps(dt, per) and self.sub_stepped:
+            # dt needs no sub-steps: plain steps, the limits as without candidates
+            self.sub_stepped = []
+            limits["structure"] = dt_s
+            binding = self._binding(limits)
+            stable = min(binding.values())
         self.dt = dt
         self.stable_dt = stable
         self.limits = limits
@@ -79,13 +90,69 @@ class TimeStepPolicy:
                        min(binding, key=binding.get) if binding else "the DEM contact step",
                        m.structure is not None)
 
+    def _sub_step_candidates(self, per, strong):
+        """Names of the components structure.sub_steps may sub-step: with "auto" the
+        sub-steppable ones whose stable step is below the rest's; SceneError for a value that
+        does not apply."""
+        sc = self.scene
+        mode = sc["structure"]["sub_steps"]
+        if mode == "off":
+            return []
+        if isinstance(mode, str) and mode != "auto":
+            raise SceneError(f"{sc['_file']}: structure.sub_steps: must be \"auto\", \"off\" or an integer >= 2 "
+                             f"(got {mode!r})")
+        if mode != "auto" and (mode != int(mode) or mode < 2):
+            raise SceneError(f"{sc['_file']}: structure.sub_steps: must be \"auto\", \"off\" or an integer >= 2 "
+                             f"(got {mode:g})")
+        able = [c.name for c in self.model.structure.components if c.sub_steps]
+        if mode != "auto" and (strong or not able):
+            why = "the strong scheme needs the structure's step affine in the interface force" if strong else \
+                "the scene has no component that can be sub-stepped (a sliding cable)"
+            raise SceneError(f"{sc['_file']}: structure.sub_steps: {mode:g} does not apply: {why}; leave it \"auto\"")
+        if strong:
+            return []
+        if mode != "auto":
+            return able
+        rest = min([v for k, v in per.items() if k not in able], default=math.inf)
+        return [k for k in able if per[k] < rest]
+
+    def _choose_sub_steps(self, dt, per):
+        """sub_steps: the sub-steps per step of the sub-stepped components (1: none; the
+        candidates are dropped when dt needs no sub-steps); returns whether there are
+        sub-steps. SceneError for a given count whose sub-step is above their stable step."""
+        if not self.sub_stepped:
+            return False
+        sc, s = self.scene, self.model.structure
+        fast = s.damped_step(min(per[k] for k in self.sub_stepped))
+        mode = sc["structure"]["sub_steps"]
+        if mode == "auto":
+            n = max(1, int(math.ceil(dt / (sc["time"]["safety"] * fast) * (1 - 1e-12))))
+        else:
+            n = int(mode)
+            if dt / n > fast and not sc["time"]["force_dt"]:
+                raise SceneError(f"{sc['_file']}: structure.sub_steps: {n} sub-steps of dt = {dt:.4g} s are "
+                                 f"{dt / n:.4g} s, above the stable step {fast:.4g} s of "
+                                 f"{', '.join(self.sub_stepped)}; raise it or use \"auto\"")
+        self.sub_steps = n
+        return n > 1
+
+    def _binding(self, limits):
+        """The limits that bound dt: strong coupling treats the contact on the net implicitly
+        (its node limits do not bind); a sub-stepped component bounds its sub-step, not dt."""
+        strong = self.strong
+        return {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))
+                and k[len("structure:"):] not in self.sub_stepped}
+
     def _subcycles(self, dt):
         sc = self.scene
         sub = sc["coupling"]["subcycles"]
         if self.model.dem is None:
             return 0
         if sub == "auto":
-            return max(1, int(math.ceil(dt / self.dem_dt_recommended * (1 - 1e-12))))
+            # with sub-stepped cables the DEM steps as they do: one DEM step per structure step
+            # of 0.8 x the net's lets a cluster's landing on the ground cost ~1 % of energy
+            # (T089: 1.09 %, T092: 0.34 %; with 4 DEM sub-steps 0.11 % and 0.15 %)
+            return max(1, int(math.ceil(dt / self.dem_dt_recommended * (1 - 1e-12))), self.sub_steps)
         if sub != int(sub) or sub < 1:
             raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
         return int(sub)
@@ -191,8 +258,13 @@ class TimeStepPolicy:
         self.dt_over_net = self.dt / self.dt_net if self.dt_net else None
 
     def report(self):
-        """{binding_limit, dt_net, dt_over_net} for describe() and summary.json."""
-        return {"binding_limit": self.binding_limit, "dt_net": self.dt_net, "dt_over_net": self.dt_over_net}
+        """{binding_limit, dt_net, dt_over_net, sub_steps} for describe() and summary.json;
+        sub_steps: {components, n, dt} (the sub-stepped components, their sub-steps per step
+        and the sub-step [s]) or None."""
+        sub = {"components": list(self.sub_stepped), "n": self.sub_steps, "dt": self.dt / self.sub_steps} \
+            if self.sub_stepped else None
+        return {"binding_limit": self.binding_limit, "dt_net": self.dt_net, "dt_over_net": self.dt_over_net,
+                "sub_steps": sub}
 
 
 def implicit_dashpot_dt(k, c, m, dt_structure=None):

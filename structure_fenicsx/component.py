@@ -41,6 +41,15 @@ capability, and the methods it names exist exactly when it is set (`Structure.ad
     cell_name = None           "triangle", "interval", ... of its cells (a membrane is a
                                "triangle" component: its stable step is the net's)
     count(), count_unit        its size for `rockfall check` (default: its nodes)
+    sub_steps = False          True: it may be advanced in sub-steps inside a structure step
+                               when its own stable step is the shortest (`Structure.sub_step`,
+                               structure_fenicsx.sub_stepping). It defines `substep_nodes()`,
+                               the global node ids its force acts on (repeats allowed), in
+                               the order of `substep_force(x, out)`: its internal force
+                               (n, 3) [N] at those nodes' positions x (n, 3) [m] (pure, the
+                               same on every rank), and `substep_commit(x, first)`: commit
+                               its internal variables at x after a sub-step (first: the
+                               step's first sub-step; its `after_step` is then not called)
     tangent(state)             for the implicit static solver: an object with `assemble()`
                                -> the PETSc tangent matrix in global dofs (3 node + k) at the
                                current displacement, and `destroy()`; None (default): the
@@ -140,6 +149,8 @@ class Component:
         """Its size in `count_unit` (rockfall check)."""
         return len(self.node_ids())
 
+    sub_steps = False
+
     # -- static solver ------------------------------------------------------------------------
     def tangent(self, state):
         return None
@@ -173,7 +184,8 @@ REQUIRED = ("node_ids", "attach", "add_mass", "pull_displacement", "add_internal
             "strain_energy", "destroy")
 # the methods a capability flag promises: (flag, value meaning "absent", methods)
 FLAGGED = (("dissipation_kind", None, ("dissipated",)),
-           ("reports_axial_force", False, ("axial_force", "max_axial_force")))
+           ("reports_axial_force", False, ("axial_force", "max_axial_force")),
+           ("sub_steps", False, ("substep_nodes", "substep_force", "substep_commit")))
 
 
 def check(component):

@@ -140,6 +140,12 @@ def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, m
     used at the end is `structure.relax_dt` [s], the number of back-offs
     `structure.relax_backoffs`. Raises RelaxationDiverged at the first non-finite residual
     (naming the node) or when the step stays unstable after `max_backoffs` back-offs."""
+    with structure.plain_steps():        # its own masses and step: no sub-steps
+        return _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt,
+                      max_backoffs)
+
+
+def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt, max_backoffs):
     st = structure.state
     f_scale = structure.comm.allreduce(
         float(np.abs(np.where(structure.free, structure.f_grav + structure.f_load, 0.0)).max(initial=0.0)), op=MPI.MAX)

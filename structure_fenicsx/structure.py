@@ -12,6 +12,8 @@ keep zero velocity. Energy terms are evaluated at integer steps: kinetic with v_
 gravity with u_n; the work of applied loads and of the damping forces accumulates by the
 trapezoid rule in displacement increments, so the balance closes to O(dt^2).
 """
+from contextlib import contextmanager
+
 import numpy as np
 from mpi4py import MPI
 
@@ -144,19 +146,54 @@ class Structure:
         self._red = np.zeros(7)        # per-step work sums and the largest node step
         self._red_mpi = np.zeros(6 + st.comm.size)
         self.max_node_step = np.inf    # largest node displacement of the last step [m]
-        self._after_step_hooks = [c.after_step for c in self.components if c.has_after_step]
+        self._all_hooks = [c.after_step for c in self.components if c.has_after_step]
+        self.sub_stepping = None
+        self._plain = False
+        self._free_cd = self.free
         self.finalized = True
+
+    # -- sub-steps of stiff components ------------------------------------------------------
+    def sub_step(self, components, n):
+        """From the next step on, advance `components` (each a `sub_steps` component of this
+        structure) in n sub-steps of every step (structure_fenicsx.sub_stepping); no
+        components or n = 1: plain steps. Their `after_step` is then not called."""
+        from .sub_stepping import SubStepping
+        components = list(components)
+        for c in components:
+            if c not in self.components or not c.sub_steps:
+                raise ValueError(f"component {c.name!r} cannot be sub-stepped")
+        on = bool(components) and n > 1
+        self.sub_stepping = SubStepping(self, components, n) if on else None
+        skip = {id(c) for c in components} if on else set()
+        self._hooks_between_sub_steps = [c.after_step for c in self.components
+                                         if c.has_after_step and id(c) not in skip]
+        self._free_cd = self.free.copy()
+        if on:
+            self._free_cd[self.sub_stepping.dofs] = False
+
+    @contextmanager
+    def plain_steps(self):
+        """Steps of all nodes together inside the block (a dead-load relaxation with its own
+        fictitious masses and step); the sub-steps resume after it."""
+        self._plain = True
+        try:
+            yield
+        finally:
+            self._plain = False
 
     # -- time step ------------------------------------------------------------------------
     def stable_dt(self):
         """(dt, per-component dict) [s]: min of the components' steps, reduced for damping."""
         per = {c.name: self.comm.allreduce(c.stable_dt(), op=MPI.MIN) for c in self.components}
-        dt = min(per.values()) if per else np.inf
+        return self.damped_step(min(per.values()) if per else np.inf), per
+
+    def damped_step(self, dt):
+        """The undamped stable step dt [s] reduced for the mass-proportional damping."""
         if self.damping > 0 and np.isfinite(dt):
             omega = 2.0 / dt
             xi = self.damping / (2.0 * omega)
             dt = dt * (np.sqrt(1.0 + xi * xi) - xi)
-        return dt, per
+        return dt
 
     def check_dt(self, dt, force=False):
         """Refuse dt above the stable step (StableStepError) unless `force`."""
@@ -211,13 +248,19 @@ class Structure:
         st = self.state
         al = self.damping
         red = self._red
+        sub = None if self._plain else self.sub_stepping
+        if sub is not None:
+            sub.gather()
         # one fused pass: velocities, displacement and the work sums. Work of a force f over
         # [t_k, t_k+1] by the trapezoid rule in displacement, (u_k+1 - u_k) . (f_k + f_k+1)/2
         # (Belytschko et al. 2000, sec. 6.2.3): exact for a constant load. Summed, step n
         # contributes f_n . (du_n-1 + du_n)/2; the value at t_n takes back f_n . du_n / 2
         # (see `energies`). On the first step the increment before t_0 is zero.
-        cd_update(self.f_grav, self.f_load, st.f_ext, st.f_int, self.inv_m, st.m, self.free,
+        cd_update(self.f_grav, self.f_load, st.f_ext, st.f_int, self.inv_m, st.m,
+                  self.free if sub is None else self._free_cd,
                   st.u, st.v, self._v_prev_half, self._vn, dt, al, self._started, red)
+        if sub is not None:
+            sub.advance(dt, self._started, al, red)
         self._started = True
         if st.comm.size > 1:
             # one allreduce: the six sums, and each rank's largest step in its own slot
@@ -243,7 +286,7 @@ class Structure:
         else:
             self._dissip_tail = 0.0
         self._dt_last = dt
-        for hook in self._after_step_hooks:
+        for hook in self._all_hooks if sub is None else self._hooks_between_sub_steps:
             hook(dt)
         self.time += dt
         self.steps += 1
@@ -319,6 +362,8 @@ class Structure:
             if cs:
                 comps[c.name] = cs
         out["components"] = comps
+        if self.sub_stepping is not None:
+            out["sub_stepping"] = self.sub_stepping.state_dict()
         return out
 
     def load_state_dict(self, d):
@@ -342,6 +387,8 @@ class Structure:
             cs = d["components"].get(c.name)
             if cs:
                 c.load_state_dict(cs)
+        if self.sub_stepping is not None and "sub_stepping" in d:
+            self.sub_stepping.load_state_dict(d["sub_stepping"])
 
     # == strong coupling: a step predicted without committing ==============================
     # `step(dt)` == `begin_step(dt)` + `finish_step(dt)` (bit for bit, tested). Between the two
@@ -357,6 +404,8 @@ class Structure:
         (g = dt M^-1 / (1 + alpha dt/2), dt/2 M^-1 on the first step, 0 on held dofs; exact
         up to round-off). Commit with `finish_step(dt)` (collective)."""
         st = self.state
+        if self.sub_stepping is not None:
+            raise RuntimeError("begin_step: a structure with sub-stepped components has no affine step map")
         self.internal_force()
         if not hasattr(self, "_pred_v0"):
             self._pred_v0 = np.zeros_like(st.u)

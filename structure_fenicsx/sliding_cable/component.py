@@ -109,6 +109,22 @@ class SlidingCableComponent(Component):
         self.pull_displacement()
         self.cable.update(self.x, dt)
 
+    # -- sub-steps (Structure.sub_step): the rope's nodes advanced in steps of their own --
+    sub_steps = True
+
+    def substep_nodes(self):
+        return self.path
+
+    def substep_force(self, x, out):
+        """f_int (n, 3) [N] at path positions x with the committed friction state."""
+        self.cable.internal_force(x, out=out)
+
+    def substep_commit(self, x, first):
+        """The return mapping at x; over a structure's sub-steps the state "at the step's
+        start" and the step's friction work stay those of the whole step (the energy row of
+        t_n, `strain_energy_at_step_start`)."""
+        self.cable.update(x, accumulate=not first)
+
     def strain_energy(self):
         """Elastic energy [J] at the displacement last pulled (same on every rank), with the
         committed friction state (the one of the positions of the last `after_step`)."""

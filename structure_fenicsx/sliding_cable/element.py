@@ -305,15 +305,20 @@ class SlidingCable:
                              self._kap, out)
         return out
 
-    def update(self, x, dt=None):
+    def update(self, x, dt=None, accumulate=False):
         """Return mapping of the friction state at positions x (all nodes simultaneously)
         and commit it.  Call once per time step after the positions are updated, before
         ``internal_force`` at those positions.  ``dt`` is unused (rate-independent law).
-        Returns the friction work of this update [J]."""
+        ``accumulate``: a further sub-step of the same structure step (`Structure.sub_step`):
+        the state "before the last update" stays the step's start state and
+        ``last_friction_work`` sums the sub-steps' work.  Returns the friction work of this
+        update [J]."""
         if self.n_chains == 1:
             return 0.0
         x = self._check_x(x)
-        self._Lc_prev[:] = self._Lc
+        if not accumulate:
+            self._Lc_prev[:] = self._Lc
+            self.last_friction_work = 0.0
         diss, fw, nit, rounds, status = return_map(
             x, self._seg_chain, self._fnode, self._fmu, self._mode, self._Lc, self.A,
             self.E, self.prestress, self.no_compression, self.tol, self.max_iter,
@@ -335,7 +340,7 @@ class SlidingCable:
         self._slip_total += self._delta
         self.dissipated_energy += fw
         self.elastic_energy_released += diss
-        self.last_friction_work = fw
+        self.last_friction_work += fw
         return fw
 
     def _chain_state(self, x):

@@ -1,0 +1,210 @@
+"""Sub-steps of the sliding cable inside a structure step (structure_fenicsx.sub_stepping).
+
+A prestressed zig-zag rope (the stiff, light part) carried by soft hangers (the slow part) at
+its interior nodes: the rope's own stable step is ~6x below the hangers' (their own mass).
+"""
+import math
+import os
+
+import numpy as np
+import pytest
+
+from coupling.scene import SceneError, load_scene
+from coupling.simulation import Simulation
+from structure_fenicsx.sliding_cable import SlidingCable, SlidingCableComponent
+from structure_fenicsx.structure import Structure
+from structure_fenicsx.truss import Truss
+
+N_SEG = 8           # rope segments of 0.5 m
+M_NODE = 5.0        # kg at each interior rope node
+
+
+def rope_on_hangers(supports=True, gravity=False, friction=0.0):
+    """Rope nodes 0..N_SEG along x (ends 0 and N_SEG held, prestressed to 33 kN, held in its
+    zig-zag by constant point loads; without supports no loads either), a soft hanger from each interior
+    node to a node 1 m below (held), a point mass at each interior node; a velocity kick."""
+    n = N_SEG + 1
+    # a zig-zag path (0.15 m up and down): the rope turns at every node, so friction holds it
+    top = np.column_stack([0.5 * np.arange(n), 0.15 * (-1.0) ** np.arange(n), np.zeros(n)])
+    low = top[1:-1] - [0.0, 1.0, 0.0]
+    s = Structure(np.vstack([top, low]))
+    inner = np.arange(1, n - 1)
+    rope = dict(E=1.13e11, A=1.645e-4, density=7850.0, friction=friction, prestress=2e8)
+    s.add(SlidingCableComponent(np.arange(n), name="rope", **rope))
+    if supports:
+        # point loads that hold the prestressed zig-zag in equilibrium at the start
+        rope["rho"], rope["mu"] = rope.pop("density"), rope.pop("friction")
+        s.add_point_load(inner, SlidingCable(top, **rope).internal_force(top)[1:-1])
+    s.add(Truss(np.column_stack([inner, n + np.arange(len(inner))]), E=2e6, A=1e-4, density=100.0,
+                name="hangers"))
+    s.add_point_mass(inner, M_NODE)
+    if supports:
+        s.fix([0, n - 1])
+        s.fix(n + np.arange(len(inner)))
+    if gravity:
+        s.gravity = np.array([0.0, -9.81, 0.0])
+    s.finalize()
+    rng = np.random.default_rng(3)
+    v3 = s.state.v.reshape(-1, 3)
+    v3[inner] = rng.normal(0.0, 1.0, (len(inner), 3)) * [0.1, 0.2, 0.1]
+    if not supports:
+        v3[n:] = rng.normal(0.0, 0.05, (len(inner), 3))
+    s.state.v[:] *= s.free
+    return s
+
+
+def limits(s):
+    dt, per = s.stable_dt()
+    return per["rope"], per["hangers"]
+
+
+def run(s, dt, steps, n=1):
+    if n > 1:
+        s.sub_step([c for c in s.components if c.name == "rope"], n)
+    e0 = None
+    worst = 0.0
+    for _ in range(steps):
+        s.step(dt)
+        e = s.energies()
+        if e0 is None:
+            e0, scale = e["total"], e["kinetic"] + e["strain"]
+        worst = max(worst, abs(e["total"] - e0) / scale)
+    return worst
+
+
+def test_rope_is_the_fast_part():
+    s = rope_on_hangers()
+    rope, hangers = limits(s)
+    assert hangers > 4 * rope
+
+
+def test_sub_steps_stable_where_one_step_is_not():
+    """At 3.2x the rope's stable step (4 sub-steps of 0.8 of it) over 0.3 s the sub-stepped
+    run keeps the energy balance of the plain step at the sub-step (to 5 %; 3e-3 measured);
+    the plain step at that dt blows up."""
+    rope, hangers = limits(rope_on_hangers())
+    dt = 3.2 * rope
+    assert dt < 0.8 * hangers
+    steps = int(0.3 / dt)
+    worst = run(rope_on_hangers(), dt, steps, n=4)
+    plain = run(rope_on_hangers(), dt / 4, 4 * steps)
+    assert worst == pytest.approx(plain, rel=0.05)
+    assert worst < 5e-3
+    s = rope_on_hangers()
+    with np.errstate(all="ignore"):
+        for _ in range(100):
+            s.step(dt)
+    assert not np.all(np.abs(s.state.u) < 1.0)
+
+
+def test_sub_steps_converge_as_the_plain_step_at_the_sub_step():
+    """The state after T = 0.05 s against a fine plain run: the sub-stepped run's error is the
+    plain step's at the sub-step (to 5 %: the rope sets it) at every dt, and falls with dt
+    (7.6e-3, 4.3e-3, 1.8e-3 measured at 3.2, 1.6, 0.8x the rope's stable step)."""
+    rope, _ = limits(rope_on_hangers())
+    T = 0.05
+    k = int(np.ceil(T / (3.2 * rope)))       # steps of at most 3.2x the rope's limit
+
+    def final(dt, n):
+        s = rope_on_hangers()
+        run(s, dt, int(round(T / dt)), n)
+        return s.state.u.copy()
+
+    ref = final(T / (256 * k), 1)
+    amp = np.abs(ref).max()
+    err = []
+    for f in (1, 2, 4):
+        e = np.abs(final(T / (f * k), 4) - ref).max() / amp
+        plain = np.abs(final(T / (4 * f * k), 1) - ref).max() / amp
+        assert e == pytest.approx(plain, rel=0.05)
+        err.append(e)
+    assert err[0] < 1e-2
+    assert err[0] > err[1] > err[2]
+
+
+def test_sub_steps_conserve_momentum():
+    """No supports, loads or gravity: the hangers' (slow) and the rope's (fast) forces are internal,
+    so the linear momentum stays that of the start to round-off, sub-stepped or not."""
+    s = rope_on_hangers(supports=False, gravity=False)
+    rope, _ = limits(s)
+    m3 = s.state.m.reshape(-1, 3)
+
+    p0 = (m3 * s.state.v.reshape(-1, 3)).sum(axis=0)
+    s.sub_step([s.components[0]], 4)
+    for _ in range(300):
+        s.step(3.2 * rope)
+    # the step's mean velocity (u_n+1 - u_n) / dt at the fast nodes: the momentum of the step
+    p = (m3 * s.state.v.reshape(-1, 3)).sum(axis=0)
+    scale = (m3 * np.abs(s.state.v.reshape(-1, 3))).sum()
+    assert np.abs(p - p0).max() < 1e-12 * scale + 1e-12
+
+
+def test_sub_steps_restart_bit_for_bit():
+    """state_dict after 50 sub-stepped steps, loaded into a new structure: the next 50 steps
+    equal the uninterrupted run's bit for bit."""
+    rope, _ = limits(rope_on_hangers())
+    dt = 3.2 * rope
+    a = rope_on_hangers()
+    a.sub_step([a.components[0]], 4)
+    for _ in range(50):
+        a.step(dt)
+    d = a.state_dict()
+    b = rope_on_hangers()
+    b.sub_step([b.components[0]], 4)
+    b.load_state_dict(d)
+    for _ in range(50):
+        a.step(dt)
+        b.step(dt)
+    assert np.array_equal(a.state.u, b.state.u)
+    assert np.array_equal(a.state.v, b.state.v)
+    assert a.energies()["total"] == b.energies()["total"]
+
+
+# -- the time-step policy on the scenes (structure.sub_steps) ------------------------------------
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+T092 = os.path.join(ROOT, "demos", "t092.toml")
+NET = os.path.join(ROOT, "demos", "sphere_on_net.toml")
+
+
+def built(path, sets):
+    sim = Simulation(load_scene(path, ["time.end=0.01"] + sets), out=None)
+    sim.destroy()
+    return sim
+
+
+def test_t092_sub_steps_the_top_rope_and_steps_with_the_net():
+    """T092: the top rope's own step (1.8e-4 s) no longer sets dt: dt = 0.8 x the net's, the rope
+    takes ceil(dt / (0.8 x its step)) sub-steps; the rope's limit is still reported."""
+    sim = built(T092, [])
+    p = sim.policy
+    rope = sim.limits["structure:top_rope"]
+    assert p.sub_stepped == ["top_rope"]
+    assert sim.binding_limit == "structure:net"
+    assert sim.dt == pytest.approx(0.8 * sim.limits["structure:net"], rel=1e-12)
+    assert p.sub_steps == math.ceil(sim.dt / (0.8 * rope))
+    assert sim.dt / p.sub_steps <= 0.8 * rope
+    assert sim.time_step_report()["sub_steps"] == {"components": ["top_rope"], "n": p.sub_steps,
+                                                   "dt": sim.dt / p.sub_steps}
+    off = built(T092, ["structure.sub_steps=off"])
+    assert off.policy.sub_stepped == [] and off.binding_limit == "structure:top_rope"
+    assert off.dt == pytest.approx(0.8 * rope, rel=1e-12)
+
+
+@pytest.mark.parametrize("path, sets, words", [
+    (NET, ["structure.sub_steps=3"], "no component that can be sub-stepped"),
+    (T092, ["structure.sub_steps=2", "coupling.scheme=\"strong\""], "strong scheme"),
+    (T092, ["structure.sub_steps=2"], "above the stable step"),
+    (T092, ["structure.sub_steps=1"], "integer >= 2"),
+    (T092, ["structure.sub_steps=2.5"], "integer >= 2"),
+    (T092, ["structure.sub_steps=\"on\""], "must be a number or \"auto\" or \"off\""),
+])
+def test_sub_steps_that_do_not_apply_are_refused(path, sets, words):
+    with pytest.raises(SceneError) as e:
+        built(path, sets)
+    msg = str(e.value)
+    assert "sub_steps" in msg and words in msg and "\n" not in msg
+
+
+def test_a_given_count_below_the_rope_limit_runs_when_forced():
+    sim = built(T092, ["structure.sub_steps=2", "time.force_dt=true"])
+    assert sim.policy.sub_steps == 2
