@@ -5,6 +5,7 @@ its interior nodes: the rope's own stable step is ~6x below the hangers' (their 
 """
 import math
 import os
+import re
 
 import numpy as np
 import pytest
@@ -208,3 +209,21 @@ def test_sub_steps_that_do_not_apply_are_refused(path, sets, words):
 def test_a_given_count_below_the_rope_limit_runs_when_forced():
     sim = built(T092, ["structure.sub_steps=2", "time.force_dt=true"])
     assert sim.policy.sub_steps == 2
+
+
+def test_check_prints_the_sub_steps(capfd):
+    """`rockfall check` keeps its lines (the rope's own limit among them) and adds one naming
+    the sub-stepped components, their count and the sub-step."""
+    from coupling import cli
+    capfd.readouterr()
+    assert cli.main(["check", T092]) == 0
+    out = capfd.readouterr().out
+    rope = float(re.search(r"stable step structure:top_rope\s+(\S+) s", out).group(1))
+    net = float(re.search(r"stable step structure:net\s+(\S+) s", out).group(1))
+    dt = float(re.search(r"^dt: (\S+) s", out, re.M).group(1))
+    m = re.search(r"sub-stepped: top_rope, (\d+) sub-steps of (\S+) s per step", out)
+    assert m, out
+    assert int(m.group(1)) == math.ceil(dt / (0.8 * rope) * (1 - 1e-3))
+    assert float(m.group(2)) == pytest.approx(dt / int(m.group(1)), rel=1e-3)
+    assert dt == pytest.approx(0.8 * net, rel=1e-3)
+    assert "binding limit: structure:net" in out
