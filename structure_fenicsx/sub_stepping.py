@@ -53,23 +53,34 @@ from numba import njit
 
 
 @njit(cache=True)
-def substep(u, w, r0, dr, scale, f, inv_m, h, alpha, half):
+def substep(u, w, r0, dr, scale, f, inv_m, m_own, h, alpha, half, first, dis):
     """One central-difference sub-step of h [s] of the fast dofs, in place: u [m], w [m/s]
     (w_j-1/2 -> w_j+1/2; with half: w holds v_0 and this is the run's first half sub-step)
     under the force r0 + scale dr - f [N]: r0 + dr the rest's force, f the sub-stepped
-    components' f_int at u_j; inv_m [1/kg] (0 on held dofs, whose w stays 0)."""
+    components' f_int at u_j; inv_m [1/kg] (0 on held dofs, whose w stays 0).
+    Damping work of the sub-step, alpha m_own v_j (du_j-1 + du_j) / 2 (the trapezoid rule of
+    `central_difference.cd_update`, m_own [kg] 0 at dofs another rank owns): added to dis[0];
+    the part after the step's start (all of it but for the step's first sub-step, `first`:
+    alpha m_own v_j du_j / 2) to dis[1] [J]."""
     c1 = 1.0 - 0.5 * alpha * h
     ic2 = 1.0 / (1.0 + 0.5 * alpha * h)
     for i in range(u.shape[0]):
         a = ((r0[i] + scale * dr[i]) - f[i]) * inv_m[i]
+        wo = w[i]
         if half:
-            wi = w[i] + 0.5 * h * (a - alpha * w[i])
+            wi = wo + 0.5 * h * (a - alpha * wo)
         else:
-            wi = (w[i] * c1 + a * h) * ic2
+            wi = (wo * c1 + a * h) * ic2
         if inv_m[i] == 0.0:
             wi = 0.0
         w[i] = wi
         u[i] += h * wi
+        if alpha > 0.0:
+            fd = alpha * m_own[i] * (wo if half else 0.5 * (wo + wi))
+            du_prev = 0.0 if half else h * wo
+            inc = fd * 0.5 * (du_prev + h * wi)
+            dis[0] += inc
+            dis[1] += fd * 0.5 * h * wi if first else inc
 
 
 @njit(cache=True)
@@ -81,10 +92,11 @@ def add_rows(index, values, out):
 
 
 @njit(cache=True)
-def step_work(rows, du_prev, du, f_load, f_ext, m, v_mid, dt, alpha, red):
-    """Add to red[0:7] what `central_difference.cd_update` sums, for the fast dofs `rows` (flat,
-    three per node, those this rank owns) with the step increments du_prev, du [m] of the last
-    and this step, v_mid [m/s] the velocity of t_n, f_load, f_ext [N], m [kg] at those dofs."""
+def step_work(rows, du_prev, du, f_load, f_ext, dt, red):
+    """Add to red[0:4] and red[6] what `central_difference.cd_update` sums, for the fast dofs
+    `rows` (flat, three per node, those this rank owns) with the step increments du_prev, du
+    [m] of the last and this step and f_load, f_ext [N] at those dofs (the damping sums come
+    from the sub-steps, `substep`)."""
     for j in range(rows.shape[0] // 3):
         s2 = 0.0
         for k in range(3):
@@ -96,10 +108,6 @@ def step_work(rows, du_prev, du, f_load, f_ext, m, v_mid, dt, alpha, red):
             red[1] += f_ext[q] * hd
             red[2] += f_load[q] * vi
             red[3] += f_ext[q] * vi
-            if alpha > 0.0:
-                fd = m[q] * alpha * v_mid[i]
-                red[4] += fd * hd
-                red[5] += fd * vi
             s2 += du[i] * du[i]
         if s2 > red[6]:
             red[6] = s2
@@ -133,6 +141,8 @@ class SubStepping:
         self._f = np.zeros(nf)
         self._du = np.zeros(nf)
         self._v_mid = np.zeros(nf)
+        self._m_own = np.zeros(nf)
+        self._dis = np.zeros(2)
         self.comm = st.comm
 
     def gather(self):
@@ -169,7 +179,7 @@ class SubStepping:
     def advance(self, dt, started, alpha, red):
         """The fast dofs' n sub-steps of this step (after `gather` and the slow update): writes
         u, v (the step's mean), the previous v and v_n at the owned fast dofs and adds their
-        work sums to red (see `step_work`)."""
+        work sums to red (`step_work`, the damping's from `substep`)."""
         s, st = self.structure, self.structure.state
         u0, v_prev, r, inv_m = self._gathered
         u, w, h = self._u, self.w, dt / self.n
@@ -184,23 +194,29 @@ class SubStepping:
         if self.r0 is None:
             self.r0 = r.copy()
         dr = r - self.r0
+        d, rows = self.dofs, self.rows
+        m_own = self._m_own
+        m_own[rows] = st.m[d]
+        dis = self._dis
+        dis[:] = 0.0
         for j in range(self.n):
             if j:
                 self._force(u)
             # r0 held over the sub-steps, the change dr as one impulse dr dt at t_n
-            substep(u, w, self.r0, dr, self.n if j == 0 else 0.0, self._f, inv_m, h, alpha,
-                    j == 0 and not started)
+            substep(u, w, self.r0, dr, self.n if j == 0 else 0.0, self._f, inv_m, m_own, h, alpha,
+                    j == 0 and not started, j == 0, dis)
             if j == 0 and started:
                 self._v_mid += w
                 self._v_mid *= 0.5
             self._commit(u, j == 0)
         np.subtract(u, u0, out=self._du)
-        d, rows = self.dofs, self.rows
         st.u[d] = u[rows]
         st.v[d] = self._du[rows] / dt
         s._v_prev_half[d] = v_prev[rows]
         s._vn[d] = self._v_mid[rows]
-        step_work(rows, v_prev * dt, self._du, s.f_load[d], st.f_ext[d], st.m[d], self._v_mid, dt, alpha, red)
+        step_work(rows, v_prev * dt, self._du, s.f_load[d], st.f_ext[d], dt, red)
+        red[4] += dis[0]
+        red[5] += dis[1] * 2.0 / dt          # Structure books red[5] dt / 2 as the tail
 
     def state_dict(self):
         return {"w": self.w.copy(), "r0": None if self.r0 is None else self.r0.copy()}

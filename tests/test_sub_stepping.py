@@ -123,6 +123,24 @@ def test_sub_steps_converge_as_the_plain_step_at_the_sub_step():
     assert err[0] > err[1] > err[2]
 
 
+@pytest.mark.parametrize("alpha", [2.0, 20.0])
+def test_sub_steps_book_the_damping_as_the_plain_step(alpha):
+    """Mass-proportional damping alpha [1/s]: the sub-steps' damping work (booked per sub-step)
+    equals the plain step's at the sub-step to 0.5 % (measured 0.1 % and 2e-6), with the same
+    motion; booked with the step's mean velocity instead it was 14 % low."""
+    rope, _ = limits(rope_on_hangers())
+    dt = 3.2 * rope
+    out = []
+    for n, step, count in ((4, dt, 300), (1, dt / 4, 1200)):
+        s = rope_on_hangers()
+        s.damping = alpha
+        run(s, step, count, n)
+        out.append((s.energies()["dissipated"], s.state.u.copy()))
+    assert out[0][0] > 0.5
+    assert out[0][0] == pytest.approx(out[1][0], rel=5e-3)
+    assert np.abs(out[0][1] - out[1][1]).max() < 1e-3 * np.abs(out[1][1]).max()
+
+
 def test_sub_steps_conserve_momentum():
     """No supports, loads or gravity: the hangers' (slow) and the rope's (fast) forces are internal,
     so the linear momentum stays that of the start to round-off, sub-stepped or not."""
