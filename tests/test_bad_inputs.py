@@ -94,6 +94,8 @@ SET_CASES = [
     (DEMO_NET, ["rock.0.velocity=[0,-1e300,0]"], "[[rock]] 0.velocity: every element's magnitude must be"),
     (DEMO_DEM, ["wall.1.normal=[0,0,0]"], "[[wall]] 1.normal: its length must be"),
     (DEMO_NET, ["mesh.divisions=[4000,4000]"], "[mesh].divisions: 4000 x 4000 squares make"),
+    (DEMO_NET, ["structure.sub_steps=3"], "structure.sub_steps: 3 does not apply: the scene has no component"),
+    (DEMO_NET, ["structure.sub_steps=\"yes\""], "[structure].sub_steps: must be a number or \"auto\" or \"off\""),
 ]
 
 
