@@ -180,43 +180,47 @@ class SubStepping:
         """The fast dofs' n sub-steps of this step (after `gather` and the slow update): writes
         u, v (the step's mean), the previous v and v_n at the owned fast dofs and adds their
         work sums to red (`step_work`, the damping's from `substep`)."""
-        s, st = self.structure, self.structure.state
         u0, v_prev, r, inv_m = self._gathered
-        u, w, h = self._u, self.w, dt / self.n
-        np.copyto(u, u0)
-        r += self._force(u)
+        np.copyto(self._u, u0)
+        r += self._force(self._u)
         if not started:
-            np.copyto(w, v_prev)               # v_0
-            np.copyto(self._v_mid, w)
+            np.copyto(self.w, v_prev)          # v_0
             v_prev = np.zeros_like(v_prev)
-        else:
-            np.copyto(self._v_mid, w)
+        np.copyto(self._v_mid, self.w)
         if self.r0 is None:
             self.r0 = r.copy()
-        dr = r - self.r0
-        d, rows = self.dofs, self.rows
-        m_own = self._m_own
-        m_own[rows] = st.m[d]
-        dis = self._dis
-        dis[:] = 0.0
+        self._sub_steps(r - self.r0, inv_m, dt / self.n, alpha, started)
+        self._write_back(u0, v_prev, dt, red)
+
+    def _sub_steps(self, dr, inv_m, h, alpha, started):
+        """The n sub-steps from u_n: r0 held over them, the change dr as one impulse dr dt at
+        t_n (with the first kick); v_mid becomes the velocity of t_n, _dis the damping work."""
+        u, w = self._u, self.w
+        self._m_own[self.rows] = self.structure.state.m[self.dofs]
+        self._dis[:] = 0.0
         for j in range(self.n):
             if j:
                 self._force(u)
-            # r0 held over the sub-steps, the change dr as one impulse dr dt at t_n
-            substep(u, w, self.r0, dr, self.n if j == 0 else 0.0, self._f, inv_m, m_own, h, alpha,
-                    j == 0 and not started, j == 0, dis)
+            substep(u, w, self.r0, dr, self.n if j == 0 else 0.0, self._f, inv_m, self._m_own, h, alpha,
+                    j == 0 and not started, j == 0, self._dis)
             if j == 0 and started:
                 self._v_mid += w
                 self._v_mid *= 0.5
             self._commit(u, j == 0)
-        np.subtract(u, u0, out=self._du)
-        st.u[d] = u[rows]
+
+    def _write_back(self, u0, v_prev, dt, red):
+        """The owned fast dofs' u, v (the step's mean), previous v and v_n into the structure,
+        their work sums into red."""
+        s, st = self.structure, self.structure.state
+        d, rows = self.dofs, self.rows
+        np.subtract(self._u, u0, out=self._du)
+        st.u[d] = self._u[rows]
         st.v[d] = self._du[rows] / dt
         s._v_prev_half[d] = v_prev[rows]
         s._vn[d] = self._v_mid[rows]
         step_work(rows, v_prev * dt, self._du, s.f_load[d], st.f_ext[d], dt, red)
-        red[4] += dis[0]
-        red[5] += dis[1] * 2.0 / dt          # Structure books red[5] dt / 2 as the tail
+        red[4] += self._dis[0]
+        red[5] += self._dis[1] * 2.0 / dt     # Structure books red[5] dt / 2 as the tail
 
     def state_dict(self):
         return {"w": self.w.copy(), "r0": None if self.r0 is None else self.r0.copy()}
