@@ -477,8 +477,8 @@ def _fill(where, schema, given, fname):
                 raise SceneError(f"{fname}: {where}.{k}: must be {KIND_TEXT[spec.kind]} (got {_show(v)})")
             words = spec.choices or ("auto",)    # the strings a float_or_str key takes
             if spec.kind == "float_or_str" and isinstance(v, str) and v not in words:
-                raise SceneError(f"{fname}: {where}.{k}: must be a number or "
-                                 f"{' or '.join(f'{w!r}'.replace(chr(39), chr(34)) for w in words)} (got {_show(v)})")
+                alts = " or ".join(f'"{w}"' for w in words)
+                raise SceneError(f"{fname}: {where}.{k}: must be a number or {alts} (got {_show(v)})")
             if not (k == "contact_young" and v == math.inf):
                 v, err = _convert(spec.kind, v)
                 if err:
