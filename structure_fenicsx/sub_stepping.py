@@ -128,6 +128,7 @@ class SubStepping:
         self.nodes = np.unique(np.concatenate(ids))
         self.index = [np.searchsorted(self.nodes, i) for i in ids]
         self._f_c = [np.empty((len(i), 3)) for i in ids]
+        self._x_c = [np.empty((len(i), 3)) for i in ids]     # each component's node positions
         own, loc = st.owned_mask(self.nodes)
         k3 = np.arange(3)
         self.rows = (3 * np.nonzero(own)[0][:, None] + k3).ravel()     # into the fast arrays
@@ -143,6 +144,9 @@ class SubStepping:
         self._v_mid = np.zeros(nf)
         self._m_own = np.zeros(nf)
         self._dis = np.zeros(2)
+        self._x = np.zeros(nf)
+        self._dr = np.zeros(nf)
+        self._du_prev = np.zeros(nf)
         self.comm = st.comm
 
     def gather(self):
@@ -160,21 +164,26 @@ class SubStepping:
             self.comm.Allreduce(g.copy(), g)
         st.v[d] = 0.0
 
+    def _positions(self, u):
+        """Each component's node positions [m] at displacement u (kept arrays)."""
+        x = np.add(self.X, u, out=self._x).reshape(-1, 3)
+        for idx, xc in zip(self.index, self._x_c):
+            np.take(x, idx, axis=0, out=xc)
+        return self._x_c
+
     def _force(self, u):
         """The sub-stepped components' f_int [N] (flat, fast dofs) at displacement u."""
         f = self._f
         f[:] = 0.0
-        x = (self.X + u).reshape(-1, 3)
         f3 = f.reshape(-1, 3)
-        for c, idx, out in zip(self.components, self.index, self._f_c):
-            c.substep_force(x[idx], out)
+        for c, idx, xc, out in zip(self.components, self.index, self._positions(u), self._f_c):
+            c.substep_force(xc, out)
             add_rows(idx, out, f3)
         return f
 
     def _commit(self, u, first):
-        x = (self.X + u).reshape(-1, 3)
-        for c, idx in zip(self.components, self.index):
-            c.substep_commit(x[idx], first)
+        for c, xc in zip(self.components, self._positions(u)):
+            c.substep_commit(xc, first)
 
     def advance(self, dt, started, alpha, red):
         """The fast dofs' n sub-steps of this step (after `gather` and the slow update): writes
@@ -189,7 +198,7 @@ class SubStepping:
         np.copyto(self._v_mid, self.w)
         if self.r0 is None:
             self.r0 = r.copy()
-        self._sub_steps(r - self.r0, inv_m, dt / self.n, alpha, started)
+        self._sub_steps(np.subtract(r, self.r0, out=self._dr), inv_m, dt / self.n, alpha, started)
         self._write_back(u0, v_prev, dt, red)
 
     def _sub_steps(self, dr, inv_m, h, alpha, started):
@@ -218,7 +227,7 @@ class SubStepping:
         st.v[d] = self._du[rows] / dt
         s._v_prev_half[d] = v_prev[rows]
         s._vn[d] = self._v_mid[rows]
-        step_work(rows, v_prev * dt, self._du, s.f_load[d], st.f_ext[d], dt, red)
+        step_work(rows, np.multiply(v_prev, dt, out=self._du_prev), self._du, s.f_load[d], st.f_ext[d], dt, red)
         red[4] += self._dis[0]
         red[5] += self._dis[1] * 2.0 / dt     # Structure books red[5] dt / 2 as the tail
 
