@@ -149,9 +149,11 @@ class TimeStepPolicy:
         if self.model.dem is None:
             return 0
         if sub == "auto":
-            # with sub-stepped cables the DEM steps as they do: one DEM step per structure step
-            # of 0.8 x the net's lets a cluster's landing on the ground cost ~1 % of energy
-            # (T089: 1.09 %, T092: 0.34 %; with 4 DEM sub-steps 0.11 % and 0.15 %)
+            # with sub-stepped cables the DEM steps as they do: the DEM books its dashpot and
+            # friction work with the half-step velocity it evaluates them at, an error first
+            # order in its step; at one DEM step per structure step of 0.8 x the net's a
+            # cluster's landing costs ~1 % of balance (T089 1.09 %, T092 0.34 %; with 4 DEM
+            # sub-steps 0.11 % and 0.15 %), for the same cost (T092 impact 6.7-7.6 s, 6.9-7.5 s)
             return max(1, int(math.ceil(dt / self.dem_dt_recommended * (1 - 1e-12))), self.sub_steps)
         if sub != int(sub) or sub < 1:
             raise SceneError(f"{sc['_file']}: coupling.subcycles: must be \"auto\" or an integer >= 1 (got {sub})")
