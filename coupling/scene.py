@@ -475,8 +475,8 @@ def _fill(where, schema, given, fname):
             v = given[k]
             if not _type_ok(spec.kind, v):
                 raise SceneError(f"{fname}: {where}.{k}: must be {KIND_TEXT[spec.kind]} (got {_show(v)})")
-            words = spec.choices or ("auto",)    # the strings a float_or_str key takes
-            if spec.kind == "float_or_str" and isinstance(v, str) and v not in words:
+            words = (spec.choices or ("auto",)) if spec.kind == "float_or_str" else ()
+            if isinstance(v, str) and words and v not in words:     # a float_or_str key's words
                 alts = " or ".join(f'"{w}"' for w in words)
                 raise SceneError(f"{fname}: {where}.{k}: must be a number or {alts} (got {_show(v)})")
             if not (k == "contact_young" and v == math.inf):

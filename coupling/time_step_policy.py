@@ -74,7 +74,8 @@ class TimeStepPolicy:
                                  f"(set by {worst}); lower it, use \"auto\", or set time.force_dt = true")
         if dt > t["end"]:
             dt = t["end"]
-        if not self._choose_sub_steps(dt, per) and self.sub_stepped:
+        self.sub_steps = self._sub_step_count(dt, per)
+        if self.sub_stepped and self.sub_steps == 1:
             # dt needs no sub-steps: plain steps, the limits as without candidates
             self.sub_stepped = []
             limits["structure"] = dt_s
@@ -98,12 +99,9 @@ class TimeStepPolicy:
         mode = sc["structure"]["sub_steps"]
         if mode == "off":
             return []
-        if isinstance(mode, str) and mode != "auto":
+        if mode != "auto" and (isinstance(mode, str) or mode != int(mode) or mode < 2):
             raise SceneError(f"{sc['_file']}: structure.sub_steps: must be \"auto\", \"off\" or an integer >= 2 "
                              f"(got {mode!r})")
-        if mode != "auto" and (mode != int(mode) or mode < 2):
-            raise SceneError(f"{sc['_file']}: structure.sub_steps: must be \"auto\", \"off\" or an integer >= 2 "
-                             f"(got {mode:g})")
         able = [c.name for c in self.model.structure.components if c.sub_steps]
         if mode != "auto" and (strong or not able):
             why = "the strong scheme needs the structure's step affine in the interface force" if strong else \
@@ -116,12 +114,11 @@ class TimeStepPolicy:
         rest = min([v for k, v in per.items() if k not in able], default=math.inf)
         return [k for k in able if per[k] < rest]
 
-    def _choose_sub_steps(self, dt, per):
-        """sub_steps: the sub-steps per step of the sub-stepped components (1: none; the
-        candidates are dropped when dt needs no sub-steps); returns whether there are
-        sub-steps. SceneError for a given count whose sub-step is above their stable step."""
+    def _sub_step_count(self, dt, per):
+        """The sub-steps per step of the candidates (1: none needed, or no candidates);
+        SceneError for a given count whose sub-step is above their stable step."""
         if not self.sub_stepped:
-            return False
+            return 1
         sc, s = self.scene, self.model.structure
         fast = s.damped_step(min(per[k] for k in self.sub_stepped))
         mode = sc["structure"]["sub_steps"]
@@ -133,8 +130,7 @@ class TimeStepPolicy:
                 raise SceneError(f"{sc['_file']}: structure.sub_steps: {n} sub-steps of dt = {dt:.4g} s are "
                                  f"{dt / n:.4g} s, above the stable step {fast:.4g} s of "
                                  f"{', '.join(self.sub_stepped)}; raise it or use \"auto\"")
-        self.sub_steps = n
-        return n > 1
+        return n
 
     def _binding(self, limits):
         """The limits that bound dt: strong coupling treats the contact on the net implicitly
