@@ -14,14 +14,15 @@ project's constructors and file readers raise for bad arguments), 3 for a run st
 blow-up, the energy check, an interrupt; outputs so far are kept), 4 for any other exception
 (a bug: please report it with the --debug output). See docs/input-checks.md.
 
-BLAS/OpenMP thread pools are pinned to one thread (OMP_NUM_THREADS, OPENBLAS_NUM_THREADS,
-MKL_NUM_THREADS, unless the user set them) before numpy is imported: a threaded BLAS
-reduction changes the last digits of results with the thread count.
+Before numpy, MPI and UFL load, `process_setup.setup()` pins the BLAS/OpenMP threads to one
+(results must not depend on the thread count), picks Open MPI's quick point-to-point layer
+for a single rank and a light pkg_resources (see coupling/process_setup.py).
 """
 import os
 
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ.setdefault(_var, "1")
+from coupling import process_setup
+
+process_setup.setup()
 
 import argparse  # noqa: E402  (after the thread pinning, as every import below)
 import json  # noqa: E402

@@ -167,7 +167,8 @@ class Simulation:
             t0 = time.perf_counter()
             try:
                 ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"],
-                                       mass_scale_to=scale_to, safety=safety)
+                                       mass_scale_to=scale_to, safety=safety,
+                                       tangent_masses=st["relax_mass_scaling"] and st["relax_masses"] == "tangent")
             except RelaxationDiverged as e:
                 raise RunStopped(f"dead-load relaxation: {e}") from None
             if not ok:
@@ -179,6 +180,7 @@ class Simulation:
             # the supports balance the total applied load (weight + point loads, as vectors)
             load = s.comm.allreduce((s.f_grav + s.f_load + s.state.f_ext).reshape(-1, 3).sum(axis=0))
             info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
+                    "relax_masses": s.relax_masses,
                     "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity)),
                     "applied_load_N": load.tolist(), "reaction_imbalance_N": float(np.linalg.norm(R + load))}
             if self.rank == 0:

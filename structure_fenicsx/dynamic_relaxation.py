@@ -27,6 +27,34 @@ Safeguards:
   stiffness is far above that of the state returned to; a fixed factor with the state restored
   reaches a step stable along the path in a few back-offs. A stable run never meets the
   threshold and the test leaves its state bit for bit, so its results do not change.
+
+Fictitious masses. The equilibrium does not depend on the masses, only the path and the
+number of steps do. Relaxing with the true masses, the step count is set by the ratio of the
+highest to the lowest frequency: on a hanging net the lowest mode is its swing as a pendulum,
+omega^2 = g / L whatever the mass (T092, L = 20.5 m: 0.7 rad/s), the highest its in-plane
+stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two kinds:
+
+- `mass_scale_to`: the nodes of members stiffer than the membranes (ropes, the sliding
+  cable) get their masses scaled so those members' stable step reaches the membranes'
+  (`_scale_masses`); the step becomes the membranes' step;
+- `tangent_masses` (on top of it): once the residual is below `_SWITCH` x the largest
+  applied nodal force (the ropes taut, the net stressed: the tangent then describes the
+  loaded structure; at the unstressed start it has no stiffness where slack ropes will carry
+  the load), every dof i gets m_i = max(_MARGIN (dt / (2 safety))^2 sum_j |K_ij|,
+  _FLOOR m_true,i) from the tangent K at the current state (`tangent.GlobalTangent`). By
+  Gershgorin's theorem every eigenvalue of M^-1 K is then below (2 safety / dt)^2 / _MARGIN:
+  the step is stable for that tangent with a margin for its change until the next update
+  (at a restart from rest at least `_REMASS_EVERY` steps after the last). The dofs across a
+  tensioned net are held only by its geometric stiffness (tension / element size) and
+  become light: the pendulum swing then has the frequency scale of the net's in-plane
+  stiffness. Measured on T092: 5 800 steps instead of 30 150 (barrier.mesh_size 0.5),
+  19 600 instead of 63 700 (0.25). The margin was chosen by measurement: 1 blew up within a
+  few hundred steps (the tangent stiffens as the state moves); with 3 and 4 kinetic damping
+  stalled on some meshes (a restart every 4 steps, a high mode holding the kinetic energy:
+  92 400 steps at 0.25 with 4, no convergence in 2e5 steps at 0.5 with 3). As a guard, when
+  the residual has not halved for max(_STALL, _STALL_X x the steps to the switch) steps the
+  masses from before the switch come back for the rest of the relaxation. dt stays the step
+  at the switch for the masses' formula, so a back-off of the step still lowers omega dt.
 """
 import numpy as np
 from mpi4py import MPI
@@ -36,6 +64,13 @@ _BACKOFF = 0.7                 # factor on the step per back-off
 # from rest under a constant force the half-step kinetic energies grow as 1 : 9 : 25 : 49 ...
 # (ratios 9, 2.8, 1.96, ...): after _RAMP steps a ratio above _JUMP triggers the test at once
 _RAMP, _JUMP = 3, 2.0
+# tangent masses (module docstring): switch at residual <= _SWITCH x the largest applied nodal
+# force; masses _MARGIN x the Gershgorin bound for the step; floor _FLOOR x the true mass;
+# recomputed at a restart from rest at least _REMASS_EVERY steps after the last; back to the
+# member masses when the residual has not halved for max(_STALL, _STALL_X x the steps to the
+# switch) steps
+_SWITCH, _MARGIN, _FLOOR, _REMASS_EVERY = 1e-2, 2.0, 1e-3, 50
+_STALL, _STALL_X = 5000, 5
 
 
 class RelaxationDiverged(RuntimeError):
@@ -129,23 +164,85 @@ class _StepGuard:
         return _BACKOFF * dt
 
 
+class _TangentMasses:
+    """The relaxation's masses from the tangent's row sums (module docstring): inactive until
+    the residual is below `switch_at` [N], then updated at the restarts from rest; back to
+    the masses before if the residual stalls. Names the masses in `structure.relax_masses`."""
+
+    def __init__(self, structure, m_true, dt, safety, switch_at):
+        from .tangent import GlobalTangent
+        self.s, self.m_true, self.switch_at = structure, m_true, switch_at
+        self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
+        self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
+        self.active = self.stalled = False
+        self.last = self.updates = 0
+        self.before = structure.relax_masses
+        structure.relax_masses = "tangent"
+
+    def at_check(self, step, res):
+        """At a residual check of `res` [N]: start, or fall back on a stall. True if the
+        masses changed (the state is then at rest)."""
+        if not (self.active or self.stalled) and res <= self.switch_at:
+            self.active = True
+            self.m_before = self.s.state.m.copy()
+            self.best, self.best_step = res, step
+            self.window = max(_STALL, _STALL_X * step)
+            self.update(step)
+            return True
+        if not self.active:
+            return False
+        if res <= 0.5 * self.best:
+            self.best, self.best_step = res, step
+            return False
+        if step - self.best_step <= self.window:
+            return False
+        self.active, self.stalled = False, True          # no halving in `window` steps
+        self.s.relax_masses = f"{self.before} (the tangent's stalled at step {step})"
+        self._set(self.m_before)
+        return True
+
+    def update(self, step):
+        """New masses from K at the current state [kg]."""
+        self.K.assemble()
+        self._set(np.maximum(self.scale * self.K.row_abs_sums(), _FLOOR * self.m_true))
+        self.last = step
+        self.updates += 1
+
+    def _set(self, m):
+        st = self.s.state
+        st.m[:] = m
+        self.s.update_inverse_mass()
+        st.v[:] = 0.0
+        self.s._started = False
+
+    def due(self, step):
+        return self.active and step - self.last >= _REMASS_EVERY
+
+    def destroy(self):
+        self.K.destroy()
+
+
 def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, mass_scale_to=None,
-          safety=0.8, adapt=True, max_backoffs=10):
+          safety=0.8, adapt=True, max_backoffs=10, tangent_masses=False):
     """Run kinetic-damping dynamic relaxation; returns (converged, steps, residual [N]).
 
     mass_scale_to [s]: if given, components whose stable step is below it relax with
     fictitious masses (`_scale_masses`) and the step becomes min(mass_scale_to, safety x the
     structure's new stable step) instead of dt; the true masses are restored afterwards.
+    tangent_masses: then every dof's mass from the tangent's row sums (module docstring);
+    `structure.relax_masses` says which masses ran ("tangent", "members" or "true"; a
+    structure with a component that has no tangent keeps the member masses).
     adapt: keep the step stable as the stiffness grows (module docstring); the step actually
     used at the end is `structure.relax_dt` [s], the number of back-offs
     `structure.relax_backoffs`. Raises RelaxationDiverged at the first non-finite residual
     (naming the node) or when the step stays unstable after `max_backoffs` back-offs."""
     with structure.plain_steps():        # its own masses and step: no sub-steps
         return _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt,
-                      max_backoffs)
+                      max_backoffs, tangent_masses)
 
 
-def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt, max_backoffs):
+def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt, max_backoffs,
+           tangent_masses):
     st = structure.state
     f_scale = structure.comm.allreduce(
         float(np.abs(np.where(structure.free, structure.f_grav + structure.f_load, 0.0)).max(initial=0.0)), op=MPI.MAX)
@@ -155,6 +252,14 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
     if mass_scale_to is not None and mass_scale_to > dt:
         m_true = _scale_masses(structure, mass_scale_to / safety)
         dt = min(mass_scale_to, safety * structure.stable_dt()[0])
+    structure.relax_masses = "true" if m_true is None else "members"
+    tm = None
+    if tangent_masses:
+        m_true = st.m.copy() if m_true is None else m_true
+        try:
+            tm = _TangentMasses(structure, m_true, dt, safety, _SWITCH * f_scale)
+        except NotImplementedError:       # a component without a tangent: keep these masses
+            tm = None
     st.v[:] = 0.0
     structure._started = False
     ke_old = 0.0
@@ -178,6 +283,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 structure._started = False
                 ke = 0.0
                 since = 0
+                if tm is not None and tm.due(k):
+                    tm.update(k)
             ke_old = ke
             if k % check_every == 0:
                 r = residual(structure)
@@ -187,6 +294,11 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 res = structure.comm.allreduce(float(np.abs(r).max(initial=0.0)), op=MPI.MAX)
                 if res <= target:
                     return True, k, res
+                if tm is not None and tm.at_check(k, res):
+                    ke_old, since = 0.0, 0
+                    if guard is not None:
+                        guard.snapshot()
+                    continue
                 if guard is not None:
                     rho = guard.unstable(dt) if ke > 0.0 else None
                     if rho is None:
@@ -199,6 +311,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
         structure.relax_dt = dt
         structure.relax_backoffs = guard.backoffs if guard is not None else 0
         structure.damping = damping
+        if tm is not None:
+            tm.destroy()
         if m_true is not None:
             st.m[:] = m_true
             structure.update_inverse_mass()

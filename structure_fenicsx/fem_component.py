@@ -142,7 +142,7 @@ class FemComponent(Component):
 
     def tangent(self, state):
         """K_c = d(force)/du on this mesh, mapped to global dofs (static_solver.UflTangent)."""
-        from .static_solver import UflTangent
+        from .tangent import UflTangent
         return UflTangent(self, state)
 
     def destroy(self):

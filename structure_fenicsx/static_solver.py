@@ -3,18 +3,11 @@
 Solves R(u) = f_int(u) - f_grav - f_load - f_ext = 0 on the free dofs for dead-load states and
 quasi-static studies, with the held dofs kept at their current displacement (Dirichlet rows).
 
-Tangent: every UFL component (membrane, truss) differentiates its own force form,
-K_c = ufl.derivative(force, u, du), assembled by dolfinx on its own mesh (a blocked MPIAIJ
-matrix in the component's dof numbering). The components live on separate meshes tied by global
-node ids (`dof_gid`), so each gets a rectangular 0/1 map P_c (component dofs x global dofs,
-one entry per row, built once) and the global tangent is K = sum_c P_c^T K_c P_c (MatPtAP, the
-same pattern every iteration). Held dofs: rows and columns replaced by the identity
-(MatZeroRowsColumns), with the residual row u_i - u_i,held. Linear solves: LU (MUMPS when
-PETSc has it, which also runs on several ranks).
-
-Every component gives its own tangent through `Component.tangent(state)` (the UFL components
-above, the sliding cable its dense path block); one that gives none (None) is refused by
-`solve` with a message naming it (use `dynamic_relaxation.relax`).
+Tangent: the global K = sum_c P_c^T K_c P_c of `tangent.GlobalTangent` (every component's
+own: the UFL components differentiate their force forms, the sliding cable gives its dense
+path block), held dofs with identity rows and the residual row u_i - u_i,held. A component
+that gives no tangent is refused with a message naming it (use `dynamic_relaxation.relax`).
+Linear solves: LU (MUMPS when PETSc has it, which also runs on several ranks).
 
 Line search: "auto" (default) tries the L2 line search (measured 3x fewer iterations on a
 pinned prestressed net sagging under gravity: 9-13 against 35-42 with backtracking) and, if it
@@ -27,66 +20,16 @@ dofs [N], the measure `relax` reports. The solution is left in `structure.state.
 (velocities are zeroed).
 """
 import numpy as np
-import ufl
 from mpi4py import MPI
 from petsc4py import PETSc
-from dolfinx import fem
-import dolfinx.fem.petsc  # noqa: F401  (assemble_matrix, create_matrix)
 
 from . import compat
-from .component import Component
 from .dynamic_relaxation import residual_max
+from .tangent import GlobalTangent
 
 
 class StaticSolveError(RuntimeError):
     """The static solve found no equilibrium (message says what was tried)."""
-
-
-def _map_matrix(component, state):
-    """P_c: (component dofs) x (global dofs) with P[3 i_c + k, 3 gid(i_c) + k] = 1 (owned rows)."""
-    imap = component.V.dofmap.index_map
-    nl, ng = imap.size_local, imap.size_global
-    r0 = imap.local_range[0]
-    P = PETSc.Mat().createAIJ(((3 * nl, 3 * ng), (3 * state.n_owned, 3 * state.N)), nnz=(1, 1),
-                              comm=state.comm)
-    P.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-    gid = component.dof_gid[:nl]
-    for k in range(3):
-        rows = (3 * (r0 + np.arange(nl)) + k).astype(PETSc.IntType)
-        cols = (3 * gid + k).astype(PETSc.IntType)
-        for r, c in zip(rows, cols):
-            P.setValue(r, c, 1.0)
-    P.assemble()
-    return P
-
-
-class UflTangent:
-    """K_c = d(force form)/du on a FemComponent's mesh, mapped to global dofs by P^T K_c P
-    (`FemComponent.tangent`)."""
-
-    def __init__(self, component, state):
-        self.c = component
-        self.form = component.tangent_form()
-        self.Kc = fem.petsc.create_matrix(self.form)
-        self.P = _map_matrix(component, state)
-        self.mat = None
-
-    def assemble(self):
-        self.c.pull_displacement()
-        K = self.Kc
-        K.zeroEntries()
-        fem.petsc.assemble_matrix(K, self.form)
-        K.assemble()
-        if self.mat is None:
-            self.mat = K.PtAP(self.P)
-        else:
-            K.PtAP(self.P, result=self.mat)
-        return self.mat
-
-    def destroy(self):
-        for o in (self.Kc, self.P, self.mat):
-            if o is not None:
-                o.destroy()
 
 
 # SNES converged reasons used by the convergence test (PETSc's SNESConvergedReason values)
@@ -104,31 +47,20 @@ class StaticSolver:
         if not structure.finalized:
             raise ValueError("static solve: call structure.finalize() first")
         st = structure.state
-        self.tangents = []
-        bad = []
-        for c in structure.components:
-            t = c.tangent(st) if isinstance(c, Component) else None
-            if t is None:
-                bad.append(c.name)
-            else:
-                self.tangents.append(t)
-        if bad:
-            for t in self.tangents:
-                t.destroy()
-            raise NotImplementedError(f"static solve: component(s) {bad} provide no tangent; "
-                                      "use dynamic_relaxation.relax for this structure")
+        try:
+            self.K = GlobalTangent(structure)
+        except NotImplementedError as e:
+            raise NotImplementedError(f"static solve: {e}; use dynamic_relaxation.relax for "
+                                      "this structure") from None
         self.s = structure
         self.comm = st.comm
         self.comps = list(structure.components)
-        self.J = None
-        lo = st.node_range[0]
-        self.fixed_rows = (3 * lo + np.nonzero(~structure.free)[0]).astype(PETSc.IntType)
-        self.fixed_local = ~structure.free
+        self.J = self.K.J
+        self.fixed_local = self.K.fixed_local
         self.x = st.vec("u").duplicate()
         self.F = st.vec("u").duplicate()
         self.load_factor = 1.0
         self.shift = 0.0                   # regularisation: J + shift * m on free dofs
-        self._assemble_tangent()          # builds J with its final pattern
         snes = PETSc.SNES().create(self.comm)
         prefix = f"rockfall_static_{id(self)}_"
         snes.setOptionsPrefix(prefix)
@@ -170,28 +102,7 @@ class StaticSolver:
         F.getArray()[:] = self._residual_array()
 
     def _assemble_tangent(self):
-        mats = [t.assemble() for t in self.tangents]
-        if self.J is None:
-            J = mats[0].duplicate(copy=True)
-            J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)
-            J.setOption(PETSc.Mat.Option.KEEP_NONZERO_PATTERN, True)
-            for Kg in mats[1:]:
-                J.axpy(1.0, Kg, structure=PETSc.Mat.Structure.DIFFERENT_NONZERO_PATTERN)
-            self._diag = self.x.duplicate()
-            self._diag.set(0.0)
-            J.setOption(PETSc.Mat.Option.NEW_NONZERO_ALLOCATION_ERR, False)   # axpy rebuilt J
-            J.setDiagonal(self._diag, addv=PETSc.InsertMode.ADD_VALUES)   # a diagonal entry
-            J.assemble()                                                   # in every row
-            self.J = J
-        else:
-            self.J.zeroEntries()
-            for Kg in mats:
-                self.J.axpy(1.0, Kg, structure=PETSc.Mat.Structure.SUBSET_NONZERO_PATTERN)
-        if self.shift > 0.0:
-            self._diag.getArray()[:] = np.where(self.fixed_local, 0.0, self.shift * self._m_reg)
-            self.J.setDiagonal(self._diag, addv=PETSc.InsertMode.ADD_VALUES)
-        self.J.zeroRowsColumns(self.fixed_rows, diag=1.0)
-        self.J.assemble()
+        self.K.assemble(self.shift, getattr(self, "_m_reg", None))
 
     def _jacobian(self, snes, x, J, B):
         self._set_u(x)
@@ -453,11 +364,10 @@ class StaticSolver:
         opts = PETSc.Options()
         for k in self._keys:
             opts.delValue(self._prefix + k)
-        for obj in [self.snes, self.J, self.x, self.F, self.ksp, getattr(self, "_diag", None)]:
+        for obj in [self.snes, self.x, self.F, self.ksp]:
             if obj is not None:
                 obj.destroy()
-        for t in self.tangents:
-            t.destroy()
+        self.K.destroy()
 
 
 def _solver_packages():

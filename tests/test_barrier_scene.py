@@ -48,12 +48,16 @@ def test_dead_load_equilibrium_of_a_coarse_barrier(tmp_path):
 
 
 def test_mass_scaled_relaxation_reaches_the_same_kind_of_equilibrium(tmp_path):
-    """structure.relax_mass_scaling: fewer steps, the true masses restored afterwards, and an
-    equilibrium to the same tolerance with the supports carrying the weight."""
+    """structure.relax_mass_scaling and relax_masses: fewer steps with the member masses, fewer
+    again with the tangent's (the net's pendulum swing no longer sets the count: measured
+    26 150 / 14 000 / 3 600 steps), the true masses restored afterwards, and an equilibrium to
+    the same tolerance with the supports carrying the weight."""
     sets = ["barrier.mesh_size=1.0", "barrier.net_hanging_length=10.0", "time.end=0.01"]
     runs = {}
-    for flag in ("false", "true"):
-        sc = load_scene(os.path.join(ROOT, "demos", "t092.toml"), sets + [f"structure.relax_mass_scaling={flag}"])
+    modes = {"false": ["structure.relax_mass_scaling=false"],
+             "members": ["structure.relax_masses=members"], "tangent": []}
+    for flag, extra in modes.items():
+        sc = load_scene(os.path.join(ROOT, "demos", "t092.toml"), sets + extra)
         sim = Simulation(sc, out=str(tmp_path / flag))
         m0 = sim.structure.state.m.copy()
         info = sim.prepare_structure()
@@ -64,6 +68,8 @@ def test_mass_scaled_relaxation_reaches_the_same_kind_of_equilibrium(tmp_path):
         assert np.array_equal(s.state.m, m0)                      # true masses back
         W = s.total_mass() * 9.81
         assert abs(info["reaction_N"][1] - W) <= 1e-3 * W
+        assert info["relax_masses"] == {"false": "true"}.get(flag, flag)
         runs[flag] = info["relax_steps"]
         sim.destroy()
-    assert runs["true"] < 0.6 * runs["false"], runs
+    assert runs["members"] < 0.6 * runs["false"], runs
+    assert runs["tangent"] < 0.5 * runs["members"], runs

@@ -56,7 +56,8 @@ def test_hanging_net_reactions_sum_to_weight(tmp_path):
     for n in names:
         first = np.linalg.norm([cols[f"{n}.F{a}"][0] for a in "xyz"])
         assert first > 0.3 * W                        # both edges carry a share
-        assert summary["peak_reactions"][n] >= first * (1 - 1e-12)
+        # reactions.csv holds 10 significant digits: its rows round by up to 5e-10 relative
+        assert summary["peak_reactions"][n] >= first * (1 - 5e-10)
 
 
 def _v_rope(a=2.0, P=3.0e4, E=1.1e11, A=1.16e-4):

@@ -108,3 +108,81 @@ def test_dead_load_reactions_are_reported_against_the_total_applied_load(capsys)
     line = capsys.readouterr().out
     assert "applied load (weight + point loads)" in line and "vs weight" not in line
     sim.destroy()
+
+
+def _relaxed_net_sag(masses, tol=1e-10):
+    from coupling.scene import load_scene
+    from coupling.simulation import Simulation
+    sc = load_scene("demos/net_sag.toml", ["mesh.divisions=[8, 8]", "point_load.0.nodes=[40]",
+                                           "structure.damping=0.0", "structure.relax=true",
+                                           f"structure.relax_tolerance={tol}",
+                                           f"structure.relax_masses={masses}"])
+    sim = Simulation(sc, out=None)
+    m0 = sim.structure.state.m.copy()
+    info = sim.prepare_structure()
+    return sim, info, m0
+
+
+def test_tangent_masses_reach_the_unique_equilibrium_of_a_prestressed_net():
+    """The equilibrium does not depend on the relaxation's masses: the pinned prestressed net
+    under gravity and a point load (one equilibrium) relaxed with its true masses and with
+    the tangent's masses, both to 1e-10 of the largest nodal load. The sag is 0.22 m; the
+    two states agree to 1e-9 m (measured 1.9e-11 m), and the true masses are restored."""
+    U = {}
+    for masses in ("members", "tangent"):
+        sim, info, m0 = _relaxed_net_sag(masses)
+        assert info["relax_masses"] == ("true" if masses == "members" else "tangent")
+        assert np.array_equal(sim.structure.state.m, m0)
+        U[masses] = sim.structure.displacement()
+        sim.destroy()
+    assert np.abs(U["members"]).max() > 0.2
+    assert np.abs(U["members"] - U["tangent"]).max() <= 1e-9
+
+
+def test_tangent_masses_bound_the_highest_frequency_by_gershgorin():
+    """m_i = _MARGIN (dt / 2 safety)^2 sum_j |K_ij| puts every eigenvalue of M^-1 K below
+    (2 safety / dt)^2 / _MARGIN (Gershgorin), checked by the dense eigenvalues of the net's
+    tangent at its sagged equilibrium (free dofs)."""
+    from structure_fenicsx import dynamic_relaxation as dr
+    sim, info, m0 = _relaxed_net_sag("tangent", tol=1e-6)
+    s = sim.structure
+    dt, safety = 1e-3, 0.8
+    tm = dr._TangentMasses(s, s.state.m.copy(), dt, safety, switch_at=np.inf)
+    tm.update(0)
+    K = tm.K.J.convert("dense").getDenseArray()
+    free = s.free
+    m = s.state.m[free]
+    A = K[np.ix_(free, free)] / np.sqrt(np.outer(m, m))        # M^-1/2 K M^-1/2
+    lam = np.linalg.eigvalsh(0.5 * (A + A.T))
+    bound = (2 * safety / dt) ** 2 / dr._MARGIN
+    assert lam.max() <= bound * (1 + 1e-12)
+    assert lam.max() >= 0.5 * bound             # and tight: the top mode is at 0.93 of it
+    tm.destroy()
+    sim.destroy()
+
+
+def test_tangent_masses_fall_back_to_the_masses_before_when_the_residual_stalls():
+    """The switch below `switch_at`; a residual that halves within the window keeps the
+    tangent's masses; one that does not brings back the masses from before the switch (at
+    rest) and says so in structure.relax_masses."""
+    from structure_fenicsx import dynamic_relaxation as dr
+    sim, info, m0 = _relaxed_net_sag("tangent", tol=1e-6)
+    s = sim.structure
+    s.relax_masses = "members"
+    tm = dr._TangentMasses(s, s.state.m.copy(), 1e-3, 0.8, switch_at=1.0)
+    m_before = s.state.m.copy()
+    assert not tm.at_check(50, 2.0) and not tm.active            # above the switch
+    assert tm.at_check(100, 0.9) and tm.active                   # the switch
+    assert not np.array_equal(s.state.m, m_before)
+    w = tm.window
+    assert w >= dr._STALL
+    assert not tm.at_check(100 + w, 0.6)                        # not halved, within the window
+    assert not tm.at_check(101 + w, 0.45)                       # halved: a new window
+    assert not tm.at_check(101 + 2 * w, 0.3) and tm.active
+    s.state.v[:] = 1.0
+    assert tm.at_check(102 + 2 * w, 0.3) and not tm.active and tm.stalled
+    assert np.array_equal(s.state.m, m_before) and not s.state.v.any()
+    assert s.relax_masses == f"members (the tangent's stalled at step {102 + 2 * w})"
+    assert not tm.at_check(103 + 2 * w, 1e-3)                   # no second switch
+    tm.destroy()
+    sim.destroy()
