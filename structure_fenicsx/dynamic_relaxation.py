@@ -53,8 +53,9 @@ stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two ki
   stalled on some meshes (a restart every 4 steps, a high mode holding the kinetic energy:
   92 400 steps at 0.25 with 4, no convergence in 2e5 steps at 0.5 with 3). As a guard, when
   the residual has not halved for max(_STALL, _STALL_X x the steps to the switch) steps the
-  masses from before the switch come back for the rest of the relaxation. dt stays the step
-  at the switch for the masses' formula, so a back-off of the step still lowers omega dt.
+  masses from before the switch come back for the rest of the relaxation. The dt of the
+  masses' formula is the relaxation's starting step, so a back-off of the step still lowers
+  omega dt.
 """
 import numpy as np
 from mpi4py import MPI

@@ -9,7 +9,6 @@ replaced by the identity. Used by the static solver (Newton) and by the dynamic 
 fictitious masses (row sums).
 """
 import numpy as np
-from mpi4py import MPI
 from petsc4py import PETSc
 from dolfinx import fem
 import dolfinx.fem.petsc  # noqa: F401  (assemble_matrix, create_matrix)
