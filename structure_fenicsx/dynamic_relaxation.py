@@ -52,8 +52,11 @@ stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two ki
   few hundred steps (the tangent stiffens as the state moves); with 3 and 4 kinetic damping
   stalled on some meshes (a restart every 4 steps, a high mode holding the kinetic energy:
   92 400 steps at 0.25 with 4, no convergence in 2e5 steps at 0.5 with 3). As a guard, when
-  the residual has not halved for max(_STALL, _STALL_X x the steps to the switch) steps the
-  masses from before the switch come back for the rest of the relaxation. The dt of the
+  the residual has not halved for max(_STALL, _STALL_X x the steps to the switch) steps, or
+  after `_TANGENT_BACKOFFS` back-offs of the step on these masses (a member that was slack at
+  the last update and is taut now can make a light dof unstable: T092 backs off once, at
+  omega dt ~ 250, 66 steps after the switch), the masses from before the switch come back
+  for the rest of the relaxation. The dt of the
   masses' formula is the relaxation's starting step, so a back-off of the step still lowers
   omega dt.
 """
@@ -72,6 +75,7 @@ _RAMP, _JUMP = 3, 2.0
 # switch) steps
 _SWITCH, _MARGIN, _FLOOR, _REMASS_EVERY = 1e-2, 2.0, 1e-3, 50
 _STALL, _STALL_X = 5000, 5
+_TANGENT_BACKOFFS = 3          # back-offs of the step on the tangent's masses before giving them up
 
 
 class RelaxationDiverged(RuntimeError):
@@ -176,7 +180,7 @@ class _TangentMasses:
         self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
         self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
         self.active = self.stalled = False
-        self.last = self.updates = 0
+        self.last = self.updates = self.backoffs = 0
         self.before = structure.relax_masses
         structure.relax_masses = "tangent"
 
@@ -197,10 +201,21 @@ class _TangentMasses:
             return False
         if step - self.best_step <= self.window:
             return False
-        self.active, self.stalled = False, True          # no halving in `window` steps
-        self.s.relax_masses = f"{self.before} (the tangent's stalled at step {step})"
-        self._set(self.m_before)
+        self._give_up(f"stalled at step {step}")          # no halving in `window` steps
         return True
+
+    def backed_off(self, step):
+        """After a back-off of the step (the state at rest at the last snapshot): the
+        `_TANGENT_BACKOFFS`-th on these masses gives them up."""
+        if self.active:
+            self.backoffs += 1
+            if self.backoffs >= _TANGENT_BACKOFFS:
+                self._give_up(f"unstable {self.backoffs} times, at step {step}")
+
+    def _give_up(self, why):
+        self.active, self.stalled = False, True
+        self.s.relax_masses = f"{self.before} (the tangent's {why})"
+        self._set(self.m_before)
 
     def update(self, step):
         """New masses from K at the current state [kg]."""
@@ -278,6 +293,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 if rho is not None:
                     dt = guard.back_off(dt, rho, k)
                     ke_old, since = 0.0, 0
+                    if tm is not None:
+                        tm.backed_off(k)
                     continue
             if ke < ke_old:
                 st.v[:] = 0.0
@@ -307,6 +324,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                     else:
                         dt = guard.back_off(dt, rho, k)
                         ke_old, since = 0.0, 0
+                        if tm is not None:
+                            tm.backed_off(k)
         return False, max_steps, res
     finally:
         structure.relax_dt = dt

@@ -186,3 +186,24 @@ def test_tangent_masses_fall_back_to_the_masses_before_when_the_residual_stalls(
     assert not tm.at_check(103 + 2 * w, 1e-3)                   # no second switch
     tm.destroy()
     sim.destroy()
+
+
+def test_tangent_masses_are_given_up_after_repeated_back_offs():
+    """Back-offs of the step on the tangent's masses: the third brings the masses from before
+    the switch back (at rest) and says so; back-offs before the switch do not count."""
+    from structure_fenicsx import dynamic_relaxation as dr
+    sim, info, m0 = _relaxed_net_sag("tangent", tol=1e-6)
+    s = sim.structure
+    s.relax_masses = "members"
+    tm = dr._TangentMasses(s, s.state.m.copy(), 1e-3, 0.8, switch_at=1.0)
+    m_before = s.state.m.copy()
+    tm.backed_off(10)                                             # before the switch
+    assert tm.at_check(100, 0.9) and tm.active
+    for k in range(1, dr._TANGENT_BACKOFFS):
+        tm.backed_off(100 + k)
+        assert tm.active
+    tm.backed_off(200)
+    assert not tm.active and tm.stalled and np.array_equal(s.state.m, m_before)
+    assert s.relax_masses == f"members (the tangent's unstable {dr._TANGENT_BACKOFFS} times, at step 200)"
+    tm.destroy()
+    sim.destroy()
