@@ -172,14 +172,15 @@ class _StepGuard:
 class _TangentMasses:
     """The relaxation's masses from the tangent's row sums (module docstring): inactive until
     the residual is below `switch_at` [N], then updated at the restarts from rest; back to
-    the masses before if the residual stalls. Names the masses in `structure.relax_masses`."""
+    the masses before if the residual stalls or the step keeps backing off on them. Names the
+    masses in `structure.relax_masses`."""
 
     def __init__(self, structure, m_true, dt, safety, switch_at):
         from .tangent import GlobalTangent
         self.s, self.m_true, self.switch_at = structure, m_true, switch_at
         self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
         self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
-        self.active = self.stalled = False
+        self.active = self.given_up = False
         self.last = self.updates = self.backoffs = 0
         self.before = structure.relax_masses
         structure.relax_masses = "tangent"
@@ -187,7 +188,7 @@ class _TangentMasses:
     def at_check(self, step, res):
         """At a residual check of `res` [N]: start, or fall back on a stall. True if the
         masses changed (the state is then at rest)."""
-        if not (self.active or self.stalled) and res <= self.switch_at:
+        if not (self.active or self.given_up) and res <= self.switch_at:
             self.active = True
             self.m_before = self.s.state.m.copy()
             self.best, self.best_step = res, step
@@ -213,7 +214,7 @@ class _TangentMasses:
                 self._give_up(f"unstable {self.backoffs} times, at step {step}")
 
     def _give_up(self, why):
-        self.active, self.stalled = False, True
+        self.active, self.given_up = False, True
         self.s.relax_masses = f"{self.before} (the tangent's {why})"
         self._set(self.m_before)
 

@@ -180,7 +180,7 @@ def test_tangent_masses_fall_back_to_the_masses_before_when_the_residual_stalls(
     assert not tm.at_check(101 + w, 0.45)                       # halved: a new window
     assert not tm.at_check(101 + 2 * w, 0.3) and tm.active
     s.state.v[:] = 1.0
-    assert tm.at_check(102 + 2 * w, 0.3) and not tm.active and tm.stalled
+    assert tm.at_check(102 + 2 * w, 0.3) and not tm.active and tm.given_up
     assert np.array_equal(s.state.m, m_before) and not s.state.v.any()
     assert s.relax_masses == f"members (the tangent's stalled at step {102 + 2 * w})"
     assert not tm.at_check(103 + 2 * w, 1e-3)                   # no second switch
@@ -203,7 +203,7 @@ def test_tangent_masses_are_given_up_after_repeated_back_offs():
         tm.backed_off(100 + k)
         assert tm.active
     tm.backed_off(200)
-    assert not tm.active and tm.stalled and np.array_equal(s.state.m, m_before)
+    assert not tm.active and tm.given_up and np.array_equal(s.state.m, m_before)
     assert s.relax_masses == f"members (the tangent's unstable {dr._TANGENT_BACKOFFS} times, at step 200)"
     tm.destroy()
     sim.destroy()
