@@ -51,14 +51,15 @@ stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two ki
   19 600 instead of 63 700 (0.25). The margin was chosen by measurement: 1 blew up within a
   few hundred steps (the tangent stiffens as the state moves); with 3 and 4 kinetic damping
   stalled on some meshes (a restart every 4 steps, a high mode holding the kinetic energy:
-  92 400 steps at 0.25 with 4, no convergence in 2e5 steps at 0.5 with 3). As a guard, when
-  the residual has not halved for max(_STALL, _STALL_X x the steps to the switch) steps, or
-  after `_TANGENT_BACKOFFS` back-offs of the step on these masses (a member that was slack at
-  the last update and is taut now can make a light dof unstable: T092 backs off once, at
-  omega dt ~ 250, 66 steps after the switch), the masses from before the switch come back
-  for the rest of the relaxation. The dt of the
-  masses' formula is the relaxation's starting step, so a back-off of the step still lowers
-  omega dt.
+  92 400 steps at 0.25 with 4, no convergence in 2e5 steps at 0.5 with 3; with 2 at
+  barrier.mesh_size 0.125 it did not converge in 2e5 steps either; at 0.25 it restarts every
+  few steps for ~1 000 steps after the switch and then recovers). Guards: the masses from
+  before the switch come back when the steps on the tangent's masses exceed `_BUDGET_X` x the
+  steps to the switch (measured: 3.0-7.5 x on the meshes that converged), or at the
+  `_TANGENT_BACKOFFS`-th back-off of the step on them (a member that was slack at the last
+  update and is taut now can make a light dof unstable: T092 backs off once, at omega dt ~
+  250, 66 steps after the switch), for the rest of the relaxation. The dt of the masses'
+  formula is the relaxation's starting step, so a back-off of the step still lowers omega dt.
 """
 import numpy as np
 from mpi4py import MPI
@@ -70,11 +71,9 @@ _BACKOFF = 0.7                 # factor on the step per back-off
 _RAMP, _JUMP = 3, 2.0
 # tangent masses (module docstring): switch at residual <= _SWITCH x the largest applied nodal
 # force; masses _MARGIN x the Gershgorin bound for the step; floor _FLOOR x the true mass;
-# recomputed at a restart from rest at least _REMASS_EVERY steps after the last; back to the
-# member masses when the residual has not halved for max(_STALL, _STALL_X x the steps to the
-# switch) steps
+# recomputed at a restart from rest at least _REMASS_EVERY steps after the last
 _SWITCH, _MARGIN, _FLOOR, _REMASS_EVERY = 1e-2, 2.0, 1e-3, 50
-_STALL, _STALL_X = 5000, 5
+_BUDGET_X = 12                 # steps on the tangent's masses at most this x the steps to the switch
 _TANGENT_BACKOFFS = 3          # back-offs of the step on the tangent's masses before giving them up
 
 
@@ -186,24 +185,25 @@ class _TangentMasses:
         structure.relax_masses = "tangent"
 
     def at_check(self, step, res):
-        """At a residual check of `res` [N]: start, or fall back on a stall. True if the
-        masses changed (the state is then at rest)."""
+        """At a residual check of `res` [N]: start, or give the masses up when they overrun
+        their budget. True if the masses changed (the state is then at rest)."""
         if not (self.active or self.given_up) and res <= self.switch_at:
             self.active = True
             self.m_before = self.s.state.m.copy()
-            self.best, self.best_step = res, step
-            self.window = max(_STALL, _STALL_X * step)
+            self.start = step
             self.update(step)
             return True
         if not self.active:
             return False
-        if res <= 0.5 * self.best:
-            self.best, self.best_step = res, step
+        if step - self.start <= _BUDGET_X * self.start:
             return False
-        if step - self.best_step <= self.window:
-            return False
-        self._give_up(f"stalled at step {step}")          # no halving in `window` steps
+        self._give_up(f"over budget at step {step}")
         return True
+
+    def restarted(self, step):
+        """A restart from rest (kinetic-energy peak): the masses updated when due."""
+        if self.active and step - self.last >= _REMASS_EVERY:
+            self.update(step)
 
     def backed_off(self, step):
         """After a back-off of the step (the state at rest at the last snapshot): the
@@ -231,9 +231,6 @@ class _TangentMasses:
         self.s.update_inverse_mass()
         st.v[:] = 0.0
         self.s._started = False
-
-    def due(self, step):
-        return self.active and step - self.last >= _REMASS_EVERY
 
     def destroy(self):
         self.K.destroy()
@@ -302,8 +299,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 structure._started = False
                 ke = 0.0
                 since = 0
-                if tm is not None and tm.due(k):
-                    tm.update(k)
+                if tm is not None:
+                    tm.restarted(k)
             ke_old = ke
             if k % check_every == 0:
                 r = residual(structure)

@@ -161,29 +161,26 @@ def test_tangent_masses_bound_the_highest_frequency_by_gershgorin():
     sim.destroy()
 
 
-def test_tangent_masses_fall_back_to_the_masses_before_when_the_residual_stalls():
-    """The switch below `switch_at`; a residual that halves within the window keeps the
-    tangent's masses; one that does not brings back the masses from before the switch (at
-    rest) and says so in structure.relax_masses."""
+def test_tangent_masses_are_given_up_when_they_overrun_their_budget():
+    """The switch below `switch_at`; the masses from before the switch come back (at rest,
+    named in structure.relax_masses) once the steps since the switch exceed _BUDGET_X x the
+    steps to it, not before."""
     from structure_fenicsx import dynamic_relaxation as dr
     sim, info, m0 = _relaxed_net_sag("tangent", tol=1e-6)
     s = sim.structure
     s.relax_masses = "members"
     tm = dr._TangentMasses(s, s.state.m.copy(), 1e-3, 0.8, switch_at=1.0)
     m_before = s.state.m.copy()
-    assert not tm.at_check(50, 2.0) and not tm.active            # above the switch
-    assert tm.at_check(100, 0.9) and tm.active                   # the switch
+    assert not tm.at_check(50, 2.0) and not tm.active               # above the switch
+    assert tm.at_check(100, 0.9) and tm.active                      # the switch
     assert not np.array_equal(s.state.m, m_before)
-    w = tm.window
-    assert w >= dr._STALL
-    assert not tm.at_check(100 + w, 0.6)                        # not halved, within the window
-    assert not tm.at_check(101 + w, 0.45)                       # halved: a new window
-    assert not tm.at_check(101 + 2 * w, 0.3) and tm.active
+    end = 100 + dr._BUDGET_X * 100
+    assert not tm.at_check(end, 0.5) and tm.active                  # at the budget
     s.state.v[:] = 1.0
-    assert tm.at_check(102 + 2 * w, 0.3) and not tm.active and tm.given_up
+    assert tm.at_check(end + 50, 0.5) and not tm.active and tm.given_up
     assert np.array_equal(s.state.m, m_before) and not s.state.v.any()
-    assert s.relax_masses == f"members (the tangent's stalled at step {102 + 2 * w})"
-    assert not tm.at_check(103 + 2 * w, 1e-3)                   # no second switch
+    assert s.relax_masses == f"members (the tangent's over budget at step {end + 50})"
+    assert not tm.at_check(10 ** 6, 1e-3)                          # no second switch
     tm.destroy()
     sim.destroy()
 
