@@ -172,8 +172,10 @@ class Simulation:
             except RelaxationDiverged as e:
                 raise RunStopped(f"dead-load relaxation: {e}") from None
             if not ok:
+                other = "; or try structure.relax_masses = \"members\"" if s.relax_masses == "tangent" else ""
                 raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
-                                 f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance")
+                                 f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance"
+                                 + other)
             s.reset_clock()
             self.save_dead_load()
             R = s.reactions()

@@ -55,7 +55,8 @@ stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two ki
   barrier.mesh_size 0.125 it did not converge in 2e5 steps either; at 0.25 it restarts every
   few steps for ~1 000 steps after the switch and then recovers). Guards: the masses from
   before the switch come back when the steps on the tangent's masses exceed `_BUDGET_X` x the
-  steps to the switch (measured: 3.0-7.5 x on the meshes that converged), or at the
+  steps to the switch (measured: 3.0-7.5 x on the meshes that converged) or `_BUDGET_SHARE` x
+  max_steps (at 0.125 the switch comes after more than 12 000 steps), or at the
   `_TANGENT_BACKOFFS`-th back-off of the step on them (a member that was slack at the last
   update and is taut now can make a light dof unstable: T092 backs off once, at omega dt ~
   250, 66 steps after the switch), for the rest of the relaxation. The dt of the masses'
@@ -73,7 +74,9 @@ _RAMP, _JUMP = 3, 2.0
 # force; masses _MARGIN x the Gershgorin bound for the step; floor _FLOOR x the true mass;
 # recomputed at a restart from rest at least _REMASS_EVERY steps after the last
 _SWITCH, _MARGIN, _FLOOR, _REMASS_EVERY = 1e-2, 2.0, 1e-3, 50
-_BUDGET_X = 12                 # steps on the tangent's masses at most this x the steps to the switch
+# steps on the tangent's masses: at most _BUDGET_X x the steps to the switch and
+# _BUDGET_SHARE x the relaxation's max_steps
+_BUDGET_X, _BUDGET_SHARE = 12, 0.2
 _TANGENT_BACKOFFS = 3          # back-offs of the step on the tangent's masses before giving them up
 
 
@@ -174,9 +177,9 @@ class _TangentMasses:
     the masses before if the residual stalls or the step keeps backing off on them. Names the
     masses in `structure.relax_masses`."""
 
-    def __init__(self, structure, m_true, dt, safety, switch_at):
+    def __init__(self, structure, m_true, dt, safety, switch_at, max_steps=None):
         from .tangent import GlobalTangent
-        self.s, self.m_true, self.switch_at = structure, m_true, switch_at
+        self.s, self.m_true, self.switch_at, self.max_steps = structure, m_true, switch_at, max_steps
         self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
         self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
         self.active = self.given_up = False
@@ -191,11 +194,14 @@ class _TangentMasses:
             self.active = True
             self.m_before = self.s.state.m.copy()
             self.start = step
+            self.budget = _BUDGET_X * step
+            if self.max_steps is not None:
+                self.budget = min(self.budget, _BUDGET_SHARE * self.max_steps)
             self.update(step)
             return True
         if not self.active:
             return False
-        if step - self.start <= _BUDGET_X * self.start:
+        if step - self.start <= self.budget:
             return False
         self._give_up(f"over budget at step {step}")
         return True
@@ -271,7 +277,7 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
     if tangent_masses:
         m_true = st.m.copy() if m_true is None else m_true
         try:
-            tm = _TangentMasses(structure, m_true, dt, safety, _SWITCH * f_scale)
+            tm = _TangentMasses(structure, m_true, dt, safety, _SWITCH * f_scale, max_steps)
         except NotImplementedError:       # a component without a tangent: keep these masses
             tm = None
     st.v[:] = 0.0

@@ -182,6 +182,13 @@ def test_tangent_masses_are_given_up_when_they_overrun_their_budget():
     assert s.relax_masses == f"members (the tangent's over budget at step {end + 50})"
     assert not tm.at_check(10 ** 6, 1e-3)                          # no second switch
     tm.destroy()
+    # with max_steps: also at most _BUDGET_SHARE x max_steps on these masses
+    tm = dr._TangentMasses(s, s.state.m.copy(), 1e-3, 0.8, switch_at=1.0, max_steps=2000)
+    assert tm.at_check(100, 0.9)
+    share = 100 + int(dr._BUDGET_SHARE * 2000)
+    assert share < 100 + dr._BUDGET_X * 100
+    assert not tm.at_check(share, 0.5) and tm.at_check(share + 50, 0.5) and tm.given_up
+    tm.destroy()
     sim.destroy()
 
 
