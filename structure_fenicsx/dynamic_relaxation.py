@@ -183,7 +183,7 @@ class _TangentMasses:
         self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
         self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
         self.active = self.given_up = False
-        self.last = self.updates = self.backoffs = 0
+        self.last = self.backoffs = 0
         self.before = structure.relax_masses
         structure.relax_masses = "tangent"
 
@@ -229,7 +229,6 @@ class _TangentMasses:
         self.K.assemble()
         self._set(np.maximum(self.scale * self.K.row_abs_sums(), _FLOOR * self.m_true))
         self.last = step
-        self.updates += 1
 
     def _set(self, m):
         st = self.s.state
