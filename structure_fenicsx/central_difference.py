@@ -27,7 +27,8 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     red[0:6] = f_load.du/2, f_ext.du/2, f_load.v, f_ext.v, f_damp.du/2, f_damp.v with
     du/2 = dt (v_prev + v)/2 and f_damp = alpha m v_n (the caller reduces them over ranks);
     red[6] = the largest squared node displacement of this step, |dt v_node|^2 [m^2] (dofs are
-    node-major, three per node: the coupling uses it as a bound for the DEM's pair list).
+    node-major, three per node: the coupling uses it as a bound for the DEM's pair list);
+    red[7] = sum m v_n+1/2^2 [J] (twice the half-step kinetic energy of these dofs).
     """
     r0 = 0.0
     r1 = 0.0
@@ -36,6 +37,7 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     r4 = 0.0
     r5 = 0.0
     r6 = 0.0
+    r7 = 0.0
     c1 = 1.0 - 0.5 * alpha * dt
     ic2 = 1.0 / (1.0 + 0.5 * alpha * dt)
     damped = alpha > 0.0
@@ -68,6 +70,7 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
                 fd = m[i] * alpha * vm
                 r4 += fd * hd
                 r5 += fd * vi
+            r7 += m[i] * vi * vi
             du = dt * vi
             u[i] += du
             s2 += du * du
@@ -80,6 +83,7 @@ def cd_update(f_grav, f_load, f_ext, f_int, inv_m, m, free, u, v, v_prev, v_mid,
     red[4] = r4
     red[5] = r5
     red[6] = r6
+    red[7] = r7
 
 
 @njit(cache=True)

@@ -143,8 +143,9 @@ class Structure:
         self.external_work = 0.0       # work of the constant point loads [J]
         self.interface_work = 0.0      # work of the per-step external forces f_ext (contact) [J]
         self._vn = np.zeros_like(st.u)
-        self._red = np.zeros(7)        # per-step work sums and the largest node step
-        self._red_mpi = np.zeros(6 + st.comm.size)
+        self._red = np.zeros(8)        # per-step work sums, the largest node step, sum m v^2
+        self._red_mpi = np.zeros(7 + st.comm.size)
+        self.step_kinetic_energy = None   # [J] 1/2 m v_n+1/2^2 of the last plain step
         self.max_node_step = np.inf    # largest node displacement of the last step [m]
         self._all_hooks = [c.after_step for c in self.components if c.has_after_step]
         self.sub_stepping = None
@@ -263,17 +264,22 @@ class Structure:
             sub.advance(dt, self._started, al, red)
         self._started = True
         if st.comm.size > 1:
-            # one allreduce: the six sums, and each rank's largest step in its own slot
+            # one allreduce: the seven sums, and each rank's largest step in its own slot
             buf = self._red_mpi
             buf[:6] = red[:6]
-            buf[6:] = 0.0
-            buf[6 + st.comm.rank] = red[6]
+            buf[6] = red[7]
+            buf[7:] = 0.0
+            buf[7 + st.comm.rank] = red[6]
             tot = st.comm.allreduce(buf)
             inc = tot[:6] if al > 0 else tot[:4]
-            step2 = float(tot[6:].max())
+            step2 = float(tot[7:].max())
+            mv2 = tot[6]
         else:
             inc = red[:6] if al > 0 else red[:4]
             step2 = red[6]
+            mv2 = red[7]
+        # the sub-stepped dofs are not in cd_update's sum
+        self.step_kinetic_energy = 0.5 * float(mv2) if sub is None else None
         self.max_node_step = float(np.sqrt(step2))
         self._work_inc = inc[:2].copy()
         self._work_tail = inc[2:4] * 0.5 * dt
