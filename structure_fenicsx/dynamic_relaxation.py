@@ -60,10 +60,7 @@ stretching (omega dt ~ 1.6), so ~ ln(1/tol) / (omega_min dt) ~ 3e4 steps. Two ki
   `_TANGENT_BACKOFFS`-th back-off of the step on them (a member that was slack at the last
   update and is taut now can make a light dof unstable: T092 backs off once, at omega dt ~
   250, 66 steps after the switch), for the rest of the relaxation. The dt of the masses'
-  formula is the relaxation's starting step, so a back-off of the step still lowers omega dt;
-  it lasts until the next update of the masses, which are made from the tangent that now
-  holds the member gone taut, for the starting step again (kept at 0.7 dt, T092 took 5 800
-  steps instead of 4 200, barrier.mesh_size 0.25 19 600 instead of 14 150).
+  formula is the relaxation's starting step, so a back-off of the step still lowers omega dt.
 """
 import numpy as np
 from mpi4py import MPI
@@ -184,7 +181,6 @@ class _TangentMasses:
         from .tangent import GlobalTangent
         self.s, self.m_true, self.switch_at, self.max_steps = structure, m_true, switch_at, max_steps
         self.K = GlobalTangent(structure)       # NotImplementedError: a component without one
-        self.dt = dt                            # the step the masses are made for [s]
         self.scale = _MARGIN * (dt / (2.0 * safety)) ** 2
         self.active = self.given_up = False
         self.last = self.backoffs = 0
@@ -211,12 +207,9 @@ class _TangentMasses:
         return True
 
     def restarted(self, step):
-        """A restart from rest (kinetic-energy peak): the masses updated when due. True if
-        they were: they are then made for the starting step `dt` again."""
+        """A restart from rest (kinetic-energy peak): the masses updated when due."""
         if self.active and step - self.last >= _REMASS_EVERY:
             self.update(step)
-            return True
-        return False
 
     def backed_off(self, step):
         """After a back-off of the step (the state at rest at the last snapshot): the
@@ -311,8 +304,8 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 structure._started = False
                 ke = 0.0
                 since = 0
-                if tm is not None and tm.restarted(k):
-                    dt = tm.dt                  # new masses: a back-off has done its work
+                if tm is not None:
+                    tm.restarted(k)
             ke_old = ke
             if k % check_every == 0:
                 r = residual(structure)
