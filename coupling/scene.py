@@ -237,7 +237,7 @@ TABLES = {
         "damping": Key("float", 0.0, "1/s", "mass-proportional damping alpha (force -alpha m v)", Range(0, 1e6)),
         "contact_young": Key("float", math.inf, "Pa", "the net's contact modulus for the DEM (inf: the net is a rigid wall for the contact law, as in the paper)", Range(*MODULUS, extra="or inf")),
         "contact_poisson": Key("float", 0.25, "-", "the net's contact Poisson ratio", POISSON),
-        "sub_steps": Key("float_or_str", "auto", "-", "sub-steps of the sliding cables inside each structure step (structure_fenicsx.sub_stepping): \"auto\" where a cable's own stable step is below the rest of the structure's and below dt (the cable's nodes then take ceil(dt / (time.safety x its step)) steps of their own within each step; docs/theory.md), \"off\", or an integer >= 2; not with coupling.scheme = \"strong\"", Range(1, 1e6),
+        "sub_steps": Key("float_or_str", "auto", "-", "sub-steps of the sliding cables and trusses (ropes) inside each structure step (structure_fenicsx.sub_stepping): \"auto\" those whose own stable step is below the rest of the structure's and below dt (their nodes then take ceil(dt / (time.safety x the shortest of their steps)) steps of their own within each step; docs/theory.md), \"off\", or an integer >= 2 (those faster than the rest, or all of them if none is); not with coupling.scheme = \"strong\"", Range(1, 1e6),
                           choices=("auto", "off")),
         "relax": Key("bool", False, "-", "find the dead-load equilibrium (dynamic relaxation) before the run", None),
         "relax_tolerance": Key("float", 1e-6, "-", "relaxation stops when max residual <= this x max applied nodal force", Range(1e-15, 1)),

@@ -2,7 +2,9 @@
 
 Limits [s] (`limits`, by name; `rockfall check` prints them and scripts parse them):
 - "structure:<component>": each structural component's stable explicit step, "structure" the
-  smallest of them;
+  smallest of them (of the components not sub-stepped, when some are);
+- "sub-steps:<component>": a sub-stepped truss's bound on the structure step (its
+  `substep_max_ratio` x its own step: beyond it the split resonates, sub_stepping);
 - "contact-net node": a rock on the lightest free net node (contact spring + dashpot), with
   "structure+contact" the node carrying the membrane's stiffness as well. With the explicit
   net dashpot (coupling.net_dashpot = "explicit") the notes' damped bound and the two
@@ -51,6 +53,7 @@ class TimeStepPolicy:
                 # the rest of the structure's step; the sub-stepped ones bound the sub-step
                 limits["structure"] = m.structure.damped_step(
                     min([v for k, v in per.items() if k not in self.sub_stepped], default=math.inf))
+                limits.update(self._sub_step_caps(per))
         if strong and m.interface is None:
             raise SceneError(f"{sc['_file']}: coupling.scheme: \"strong\" needs rocks and a membrane (a DEM-FEM interface)")
         self.implicit_net_dashpot = self._net_dashpot(strong)
@@ -78,6 +81,7 @@ class TimeStepPolicy:
         if self.sub_stepped and self.sub_steps == 1:
             # dt needs no sub-steps: plain steps, the limits as without candidates
             self.sub_stepped = []
+            limits = {k: v for k, v in limits.items() if not k.startswith("sub-steps:")}
             limits["structure"] = dt_s
             binding = self._binding(limits)
             stable = min(binding.values())
@@ -92,9 +96,9 @@ class TimeStepPolicy:
                        m.structure is not None)
 
     def _sub_step_candidates(self, per, strong):
-        """Names of the components structure.sub_steps may sub-step: with "auto" the
-        sub-steppable ones whose stable step is below the rest's; SceneError for a value that
-        does not apply."""
+        """Names of the components structure.sub_steps may sub-step: the sub-steppable ones
+        (sliding cables, trusses) whose stable step is below the rest's; with a given count
+        all of them if none is; SceneError for a value that does not apply."""
         sc = self.scene
         mode = sc["structure"]["sub_steps"]
         if mode == "off":
@@ -105,14 +109,13 @@ class TimeStepPolicy:
         able = [c.name for c in self.model.structure.components if c.sub_steps]
         if mode != "auto" and (strong or not able):
             why = "the strong scheme needs the structure's step affine in the interface force" if strong else \
-                "the scene has no component that can be sub-stepped (a sliding cable)"
+                "the scene has no component that can be sub-stepped (a sliding cable or a truss)"
             raise SceneError(f"{sc['_file']}: structure.sub_steps: {mode:g} does not apply: {why}; leave it \"auto\"")
         if strong:
             return []
-        if mode != "auto":
-            return able
         rest = min([v for k, v in per.items() if k not in able], default=math.inf)
-        return [k for k in able if per[k] < rest]
+        fast = [k for k in able if per[k] < rest]
+        return fast or able if mode != "auto" else fast
 
     def _sub_step_count(self, dt, per):
         """The sub-steps per step of the candidates (1: none needed, or no candidates);
@@ -137,7 +140,14 @@ class TimeStepPolicy:
         (its node limits do not bind); a sub-stepped component bounds its sub-step, not dt."""
         strong = self.strong
         return {k: v for k, v in limits.items() if not (strong and k in ("contact-net node", "structure+contact"))
-                and k[len("structure:"):] not in self.sub_stepped}
+                and not (k.startswith("structure:") and k[len("structure:"):] in self.sub_stepped)}
+
+    def _sub_step_caps(self, per):
+        """"sub-steps:<name>": the structure step up to which a sub-stepped component's
+        sub-steps are stable, `substep_max_ratio` x its own step (None: no bound) [s]."""
+        comps = {c.name: c for c in self.model.structure.components}
+        return {f"sub-steps:{k}": comps[k].substep_max_ratio * per[k] for k in self.sub_stepped
+                if comps[k].substep_max_ratio is not None}
 
     def _subcycles(self, dt):
         sc = self.scene

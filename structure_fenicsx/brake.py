@@ -63,6 +63,7 @@ class Brake(Truss):
     hardening [N], hardening_type. The other parameters as `Truss` (prestress must be 0: give
     initial_strain)."""
     accepts_plastic_law = True
+    sub_steps = False       # its return mapping runs once per structure step (after_step)
     dissipation_kind = "plastic_work"        # what `dissipated` books (energy.csv column)
 
     def __init__(self, cells, A=None, density=None, no_compression=False, name="brake", law="brake",

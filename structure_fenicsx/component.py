@@ -49,7 +49,10 @@ capability, and the methods it names exist exactly when it is set (`Structure.ad
                                (n, 3) [N] at those nodes' positions x (n, 3) [m] (pure, the
                                same on every rank), and `substep_commit(x, first)`: commit
                                its internal variables at x after a sub-step (first: the
-                               step's first sub-step; its `after_step` is then not called)
+                               step's first sub-step; its `after_step` is then not called);
+                               `substep_commits = False`: it has none (no call);
+                               `substep_max_ratio`: the structure step over its own stable
+                               step up to which its sub-steps are stable (None: no bound)
     tangent(state)             for the implicit static solver: an object with `assemble()`
                                -> the PETSc tangent matrix in global dofs (3 node + k) at the
                                current displacement, and `destroy()`; None (default): the
@@ -150,6 +153,8 @@ class Component:
         return len(self.node_ids())
 
     sub_steps = False
+    substep_commits = True
+    substep_max_ratio = None
 
     # -- static solver ------------------------------------------------------------------------
     def tangent(self, state):

@@ -9,6 +9,7 @@ array -> add into the global internal force. The mesh stays the reference config
 """
 import numpy as np
 from dolfinx import fem
+from mpi4py import MPI
 
 from . import compat
 from .component import Component
@@ -47,6 +48,7 @@ class FemComponent(Component):
         self.cells = cells.astype(np.int64)
         self.state = None
         self._tangent_form = None
+        self._sub = None
 
     def node_ids(self):
         """Global ids of the nodes this component uses."""
@@ -116,6 +118,34 @@ class FemComponent(Component):
         self._force.assemble(self._b)
         self.scatter.add(self._b_vec, self.state.vec("f_int"))
 
+    # -- sub-steps (a subclass with sub_steps = True; structure_fenicsx.sub_stepping) -------
+    def substep_nodes(self):
+        """Global ids of the nodes this component's force acts on (the same on every rank)."""
+        return self.node_ids()
+
+    substep_commits = False             # elastic: no internal variables (sub_stepping)
+
+    def substep_force(self, x, out):
+        """f_int (n, 3) [N] at positions x (n, 3) [m] of `substep_nodes()`: the force form
+        assembled on this rank's cells with u = x - X, the ranks' shares summed (collective;
+        the same on every rank). Leaves `u` at x: every other use pulls the displacement."""
+        sub = self._sub
+        if sub is None:
+            sub = self._sub = _SubStepMap(self)
+        np.take(x, sub.rows, axis=0, out=sub.x)
+        np.subtract(sub.x, sub.X, out=sub.u)
+        self._b[:] = 0.0
+        self._force.assemble(self._b)
+        if sub.inverse is not None:              # every node on this rank: a permutation
+            np.take(sub.b, sub.inverse, axis=0, out=out)
+            return
+        out[:] = 0.0
+        out[sub.rows] = sub.b                    # dofs are unique on a rank
+        self.state.comm.Allreduce(MPI.IN_PLACE, out)
+
+    def substep_commit(self, x, first):
+        """No internal variables to commit (an elastic component)."""
+
     def strain_energy(self):
         """Stored strain energy [J] at the displacement last pulled (collective)."""
         return self.state.sum(fem.assemble_scalar(self._energy_form))
@@ -149,3 +179,17 @@ class FemComponent(Component):
         for obj in (self._u_vec, self._b_vec):
             obj.destroy()
         self.scatter.destroy()
+
+
+class _SubStepMap:
+    """A FemComponent's local dofs against its `substep_nodes()` rows, and kept arrays."""
+
+    def __init__(self, c):
+        self.rows = np.searchsorted(c.node_ids(), c.dof_gid)
+        self.X = c.state.X[c.dof_gid]
+        self.x = np.empty_like(self.X)
+        self.u = c.u.x.array.reshape(-1, 3)
+        self.b = c._b.reshape(-1, 3)
+        n = len(c.node_ids())
+        serial = c.state.comm.size == 1 and len(self.rows) == n
+        self.inverse = np.argsort(self.rows) if serial else None

@@ -127,6 +127,7 @@ class SubStepping:
         ids = [np.asarray(c.substep_nodes(), dtype=np.int64) for c in self.components]
         self.nodes = np.unique(np.concatenate(ids))
         self.index = [np.searchsorted(self.nodes, i) for i in ids]
+        self._committing = any(c.substep_commits for c in self.components)
         self._f_c = [np.empty((len(i), 3)) for i in ids]
         self._x_c = [np.empty((len(i), 3)) for i in ids]     # each component's node positions
         own, loc = st.owned_mask(self.nodes)
@@ -182,8 +183,11 @@ class SubStepping:
         return f
 
     def _commit(self, u, first):
+        if not self._committing:
+            return
         for c, xc in zip(self.components, self._positions(u)):
-            c.substep_commit(xc, first)
+            if c.substep_commits:
+                c.substep_commit(xc, first)
 
     def advance(self, dt, started, alpha, red):
         """The fast dofs' n sub-steps of this step (after `gather` and the slow update): writes

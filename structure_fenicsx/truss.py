@@ -64,6 +64,12 @@ class Truss(FemComponent):
     count_unit = "elements"
     reports_axial_force = True
     accepts_plastic_law = False         # Brake: an elastic-plastic law with its return mapping
+    sub_steps = True                    # a rope of short elements: steps of its own (sub_stepping)
+    # the step over its own up to which its sub-steps are stable (x time.safety, like every
+    # limit): ropes along a net's edge (every rope node a net node, tests/test_extreme.py) were
+    # stable at 2.25x and 3e-4 energy balance, unstable at 3.0x whatever the sub-step count
+    # (the impulse split's resonance, sub_stepping)
+    substep_max_ratio = 2.5
 
     def __init__(self, cells, E=None, A=None, density=None, prestress=0.0, no_compression=False,
                  name="truss", law=None, law_params=None, unstretched_length=None, initial_strain=0.0):

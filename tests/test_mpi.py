@@ -21,9 +21,10 @@ def run(nranks, out, mode="plain"):
 
 
 @pytest.mark.skipif(MPIRUN is None, reason="mpirun not installed (install.sh installs openmpi-bin)")
-@pytest.mark.parametrize("mode", ["plain", "sub"])
+@pytest.mark.parametrize("mode", ["plain", "sub", "sub_ropes"])
 def test_two_ranks_equal_one_rank(tmp_path, mode):
-    """"sub": the sliding top rope in sub-steps (structure_fenicsx.sub_stepping)."""
+    """"sub": the sliding top rope in sub-steps (structure_fenicsx.sub_stepping); "sub_ropes":
+    the truss ropes too (their force summed over the ranks' cells at every sub-step)."""
     u1 = run(1, str(tmp_path / "u1.npy"), mode)
     u2 = run(2, str(tmp_path / "u2.npy"), mode)
     assert np.abs(u1).max() > 1e-3                    # it really moved

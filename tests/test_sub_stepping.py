@@ -1,7 +1,9 @@
-"""Sub-steps of the sliding cable inside a structure step (structure_fenicsx.sub_stepping).
+"""Sub-steps of the sliding cable and of trusses inside a structure step
+(structure_fenicsx.sub_stepping).
 
 A prestressed zig-zag rope (the stiff, light part) carried by soft hangers (the slow part) at
-its interior nodes: the rope's own stable step is ~6x below the hangers' (their own mass).
+its interior nodes: the rope's own stable step is ~6x below the hangers' (their own mass). The
+rope is a sliding cable or a chain of truss elements (the same axial force at the start).
 """
 import math
 import os
@@ -20,10 +22,11 @@ N_SEG = 8           # rope segments of 0.5 m
 M_NODE = 5.0        # kg at each interior rope node
 
 
-def rope_on_hangers(supports=True, gravity=False, friction=0.0):
+def rope_on_hangers(supports=True, gravity=False, friction=0.0, kind="cable"):
     """Rope nodes 0..N_SEG along x (ends 0 and N_SEG held, prestressed to 33 kN, held in its
     zig-zag by constant point loads; without supports no loads either), a soft hanger from each interior
-    node to a node 1 m below (held), a point mass at each interior node; a velocity kick."""
+    node to a node 1 m below (held), a point mass at each interior node; a velocity kick.
+    kind "cable": a sliding cable; "truss": N_SEG truss elements (no compression)."""
     n = N_SEG + 1
     # a zig-zag path (0.15 m up and down): the rope turns at every node, so friction holds it
     top = np.column_stack([0.5 * np.arange(n), 0.15 * (-1.0) ** np.arange(n), np.zeros(n)])
@@ -31,7 +34,11 @@ def rope_on_hangers(supports=True, gravity=False, friction=0.0):
     s = Structure(np.vstack([top, low]))
     inner = np.arange(1, n - 1)
     rope = dict(E=1.13e11, A=1.645e-4, density=7850.0, friction=friction, prestress=2e8)
-    s.add(SlidingCableComponent(np.arange(n), name="rope", **rope))
+    if kind == "cable":
+        s.add(SlidingCableComponent(np.arange(n), name="rope", **rope))
+    else:
+        s.add(Truss(np.column_stack([np.arange(n - 1), np.arange(1, n)]), E=rope["E"], A=rope["A"],
+                    density=rope["density"], prestress=rope["prestress"], no_compression=True, name="rope"))
     if supports:
         # point loads that hold the prestressed zig-zag in equilibrium at the start
         rope["rho"], rope["mu"] = rope.pop("density"), rope.pop("friction")
@@ -73,41 +80,57 @@ def run(s, dt, steps, n=1):
     return worst
 
 
-def test_rope_is_the_fast_part():
-    s = rope_on_hangers()
+KINDS = pytest.mark.parametrize("kind", ["cable", "truss"])
+
+
+@KINDS
+def test_rope_is_the_fast_part(kind):
+    s = rope_on_hangers(kind=kind)
     rope, hangers = limits(s)
     assert hangers > 4 * rope
 
 
-def test_sub_steps_stable_where_one_step_is_not():
+@KINDS
+def test_sub_steps_stable_where_one_step_is_not(kind):
     """At 3.2x the rope's stable step (4 sub-steps of 0.8 of it) over 0.3 s the sub-stepped
-    run keeps the energy balance of the plain step at the sub-step (to 5 %; 3e-3 measured);
-    the plain step at that dt blows up."""
-    rope, hangers = limits(rope_on_hangers())
-    dt = 3.2 * rope
+    run keeps the energy balance of the plain step at the sub-step (cable: equal to 5 %, 3e-3
+    measured); the plain step at that dt blows up. The truss chain's own step counts its own
+    mass only (the plain step holds to ~3x of it with the 5 kg point masses): at 6.4x in 8
+    sub-steps, not above the plain step's balance by more than 5 % (0.021 against 0.022
+    measured: the scale, the start's kinetic energy, lacks the cable's 116 J of prestress
+    energy)."""
+    rope, hangers = limits(rope_on_hangers(kind=kind))
+    mult, n = (3.2, 4) if kind == "cable" else (6.4, 8)
+    dt = mult * rope
     assert dt < 0.8 * hangers
     steps = int(0.3 / dt)
-    worst = run(rope_on_hangers(), dt, steps, n=4)
-    plain = run(rope_on_hangers(), dt / 4, 4 * steps)
-    assert worst == pytest.approx(plain, rel=0.05)
-    assert worst < 5e-3
-    s = rope_on_hangers()
+    worst = run(rope_on_hangers(kind=kind), dt, steps, n=n)
+    plain = run(rope_on_hangers(kind=kind), dt / n, n * steps)
+    if kind == "cable":
+        assert worst == pytest.approx(plain, rel=0.05)
+        assert worst < 5e-3
+    else:
+        assert worst <= 1.05 * plain
+        assert worst < 0.03
+    s = rope_on_hangers(kind=kind)
     with np.errstate(all="ignore"):
         for _ in range(100):
             s.step(dt)
     assert not np.all(np.abs(s.state.u) < 1.0)
 
 
-def test_sub_steps_converge_as_the_plain_step_at_the_sub_step():
+@KINDS
+def test_sub_steps_converge_as_the_plain_step_at_the_sub_step(kind):
     """The state after T = 0.05 s against a fine plain run: the sub-stepped run's error is the
     plain step's at the sub-step (to 5 %: the rope sets it) at every dt, and falls with dt
-    (7.6e-3, 4.3e-3, 1.8e-3 measured at 3.2, 1.6, 0.8x the rope's stable step)."""
-    rope, _ = limits(rope_on_hangers())
+    (cable: 7.6e-3, 4.3e-3, 1.8e-3 measured at 3.2, 1.6, 0.8x the rope's stable step; truss
+    chain: 3.7e-2 at 3.2x)."""
+    rope, _ = limits(rope_on_hangers(kind=kind))
     T = 0.05
     k = int(np.ceil(T / (3.2 * rope)))       # steps of at most 3.2x the rope's limit
 
     def final(dt, n):
-        s = rope_on_hangers()
+        s = rope_on_hangers(kind=kind)
         run(s, dt, int(round(T / dt)), n)
         return s.state.u.copy()
 
@@ -119,7 +142,7 @@ def test_sub_steps_converge_as_the_plain_step_at_the_sub_step():
         plain = np.abs(final(T / (4 * f * k), 1) - ref).max() / amp
         assert e == pytest.approx(plain, rel=0.05)
         err.append(e)
-    assert err[0] < 1e-2
+    assert err[0] < (1e-2 if kind == "cable" else 5e-2)
     assert err[0] > err[1] > err[2]
 
 
@@ -141,10 +164,11 @@ def test_sub_steps_book_the_damping_as_the_plain_step(alpha):
     assert np.abs(out[0][1] - out[1][1]).max() < 1e-3 * np.abs(out[1][1]).max()
 
 
-def test_sub_steps_conserve_momentum():
+@KINDS
+def test_sub_steps_conserve_momentum(kind):
     """No supports, loads or gravity: the hangers' (slow) and the rope's (fast) forces are internal,
     so the linear momentum stays that of the start to round-off, sub-stepped or not."""
-    s = rope_on_hangers(supports=False, gravity=False)
+    s = rope_on_hangers(supports=False, gravity=False, kind=kind)
     rope, _ = limits(s)
     m3 = s.state.m.reshape(-1, 3)
 
@@ -158,17 +182,18 @@ def test_sub_steps_conserve_momentum():
     assert np.abs(p - p0).max() < 1e-12 * scale + 1e-12
 
 
-def test_sub_steps_restart_bit_for_bit():
+@KINDS
+def test_sub_steps_restart_bit_for_bit(kind):
     """state_dict after 50 sub-stepped steps, loaded into a new structure: the next 50 steps
     equal the uninterrupted run's bit for bit."""
-    rope, _ = limits(rope_on_hangers())
+    rope, _ = limits(rope_on_hangers(kind=kind))
     dt = 3.2 * rope
-    a = rope_on_hangers()
+    a = rope_on_hangers(kind=kind)
     a.sub_step([a.components[0]], 4)
     for _ in range(50):
         a.step(dt)
     d = a.state_dict()
-    b = rope_on_hangers()
+    b = rope_on_hangers(kind=kind)
     b.sub_step([b.components[0]], 4)
     b.load_state_dict(d)
     for _ in range(50):
@@ -207,6 +232,21 @@ def test_t092_sub_steps_the_top_rope_and_steps_with_the_net():
     off = built(T092, ["structure.sub_steps=off"])
     assert off.policy.sub_stepped == [] and off.binding_limit == "structure:top_rope"
     assert off.dt == pytest.approx(0.8 * rope, rel=1e-12)
+
+
+def test_t092_ropes_of_several_elements_are_sub_stepped():
+    """barrier.rope_elements = 4: the retention and lateral ropes' own steps (5.2e-4, 5.3e-4 s)
+    fall below the net's (6.8e-4 s); they take the top rope's sub-steps and dt stays 0.8 x the
+    net's (with structure.sub_steps = "off": 0.8 x the top rope's)."""
+    sim = built(T092, ["barrier.rope_elements=4"])
+    p = sim.policy
+    net = sim.limits["structure:net"]
+    assert sim.limits["structure:retention_ropes"] < net and sim.limits["structure:lateral_ropes"] < net
+    assert sorted(p.sub_stepped) == ["lateral_ropes", "retention_ropes", "top_rope"]
+    assert sim.binding_limit == "structure:net"
+    assert sim.dt == pytest.approx(0.8 * net, rel=1e-12)
+    fastest = min(sim.limits[f"structure:{k}"] for k in p.sub_stepped)
+    assert p.sub_steps == math.ceil(sim.dt / (0.8 * fastest))
 
 
 @pytest.mark.parametrize("path, sets, words", [

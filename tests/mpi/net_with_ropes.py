@@ -42,10 +42,12 @@ s.damping = 2.0
 s.add_point_load([node_at(X, (1.2, 1.0, 0))], (0.0, 0.0, -300.0))
 s.finalize()
 dt = 0.8 * s.stable_dt()[0]
-if len(sys.argv) > 2 and sys.argv[2] == "sub":        # the top rope in 4 sub-steps per step
+if len(sys.argv) > 2 and sys.argv[2] in ("sub", "sub_ropes"):
+    # the top rope (with "sub_ropes" the truss ropes instead) in 4 sub-steps per step
+    fast = ("top_rope",) if sys.argv[2] == "sub" else ("ropes",)
     per = s.stable_dt()[1]
-    dt = min(0.8 * min(v for k, v in per.items() if k != "top_rope"), 3.2 * per["top_rope"])
-    s.sub_step([c for c in s.components if c.name == "top_rope"], 4)
+    dt = min(0.8 * min(v for k, v in per.items() if k not in fast), 3.2 * min(per[k] for k in fast))
+    s.sub_step([c for c in s.components if c.name in fast], 4)
 for k in range(1500):
     s.step(dt)
 U = s.displacement()
