@@ -115,7 +115,9 @@ class TimeStepPolicy:
             return []
         rest = min([v for k, v in per.items() if k not in able], default=math.inf)
         fast = [k for k in able if per[k] < rest]
-        return fast or able if mode != "auto" else fast
+        if mode != "auto" and not fast:
+            return able
+        return fast
 
     def _sub_step_count(self, dt, per):
         """The sub-steps per step of the candidates (1: none needed, or no candidates);

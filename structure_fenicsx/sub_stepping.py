@@ -4,7 +4,10 @@ Why: the sliding top rope's chains are short and stiff (E A / l of a 0.5 m segme
 shackle's ~1 kg), so its own stable step is several times below the net's (T092: 1.8e-4 s
 against 6.8e-4 s) and, with one step for all nodes, it sets the step of the whole structure.
 Scaling the rope's node masses up to the net's step would add ~3.7 t to a 2.7 t structure
-(T092), so the rope's nodes get steps of their own instead.
+(T092), so the rope's nodes get steps of their own instead. Trusses (a rope of several
+elements) take part the same way (`FemComponent.substep_force`); the split below can resonate
+for them beyond ~3x their own step (ropes along a net's edge), so a truss bounds the structure
+step (`Truss.substep_max_ratio`, coupling.time_step_policy).
 
 Scheme. The nodes a sub-stepped component acts on are the fast nodes F (the rope's path), all
 others are slow. A structure step t_n -> t_n+1 of dt assembles f_int(u_n) of every component

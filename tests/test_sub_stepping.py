@@ -249,6 +249,23 @@ def test_t092_ropes_of_several_elements_are_sub_stepped():
     assert p.sub_steps == math.ceil(sim.dt / (0.8 * fastest))
 
 
+def test_a_sub_stepped_truss_bounds_dt_at_its_cap(tmp_path):
+    """Ropes along a net's edge (tests/test_extreme.py's rope net: every rope node a net node)
+    blew up at 3x their own step whatever the sub-step count: they are sub-stepped with dt
+    bound by "sub-steps:<rope>" = 2.5 x their step (x time.safety); a given dt above it is refused."""
+    from test_extreme import ROPE_NET
+    path = tmp_path / "rope_net.toml"
+    path.write_text(ROPE_NET)
+    sim = built(str(path), [])
+    rope = sim.limits["structure:rope_u0"]
+    assert sim.policy.sub_stepped == ["rope_u0", "rope_u1", "rope_v0", "rope_v1"]
+    assert sim.limits["sub-steps:rope_u0"] == pytest.approx(2.5 * rope, rel=1e-12)
+    assert sim.binding_limit.startswith("sub-steps:rope_")
+    assert sim.dt == pytest.approx(0.8 * 2.5 * rope, rel=1e-12)
+    with pytest.raises(SceneError, match="sub-steps:rope_"):
+        built(str(path), [f"time.dt={2.6 * rope}"])
+
+
 @pytest.mark.parametrize("path, sets, words", [
     (NET, ["structure.sub_steps=3"], "no component that can be sub-stepped"),
     (T092, ["structure.sub_steps=2", "coupling.scheme=\"strong\""], "strong scheme"),
