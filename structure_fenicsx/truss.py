@@ -67,7 +67,7 @@ class Truss(FemComponent):
     sub_steps = True                    # a rope of short elements: steps of its own (sub_stepping)
     # the step over its own up to which its sub-steps are stable (x time.safety, like every
     # limit): ropes along a net's edge (every rope node a net node, tests/test_extreme.py) were
-    # stable at 2.25x and 3e-4 energy balance, unstable at 3.0x whatever the sub-step count
+    # stable at 2.25x (energy balance 1e-3), unstable at 3.0x whatever the sub-step count
     # (the impulse split's resonance, sub_stepping)
     substep_max_ratio = 2.5
 
