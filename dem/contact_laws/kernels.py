@@ -9,8 +9,13 @@ compiled once and cached on disk.
 Another law gets copies: the same Python code with those names bound to the law's functions
 (a new globals mapping), compiled at first use and not cached on disk (the cache is keyed by
 the code, which the copies share with the default kernels).  Numba inlines the law's
-functions into each copy just as it does into the originals.
+functions into each copy just as it does into the originals.  Each copy's code object gets a
+name of its own (`<kernel>__law<k>`): with the code's own name, on a fresh clone after
+install.sh, `pytest tests/test_contact_laws.py tests/test_contacts.py` failed the default law's
+sphere dropped on a plane (it passes alone, and with the renamed copies; the mechanism inside
+Numba was not found).
 """
+import itertools
 import types
 from typing import NamedTuple
 
@@ -26,15 +31,18 @@ class Kernels(NamedTuple):
 
 
 _BUILT = {}     # LawFunctions -> Kernels
+_COPIES = itertools.count(1)
 
 
 def _rebind(dispatcher, **names):
     """A new (uncached) Numba function with the code of `dispatcher` and its module globals,
-    `names` replaced."""
+    `names` replaced, under a name of its own (module docstring)."""
     f = dispatcher.py_func
     g = dict(f.__globals__)
     g.update(names)
-    copy = types.FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__)
+    name = f"{f.__name__}__law{next(_COPIES)}"
+    code = f.__code__.replace(co_name=name, co_qualname=name)
+    copy = types.FunctionType(code, g, name, f.__defaults__, f.__closure__)
     copy.__doc__ = f.__doc__
     return numba.njit(copy)
 
