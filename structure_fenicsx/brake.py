@@ -63,7 +63,7 @@ class Brake(Truss):
     hardening [N], hardening_type. The other parameters as `Truss` (prestress must be 0: give
     initial_strain)."""
     accepts_plastic_law = True
-    sub_steps = False       # its return mapping runs once per structure step (after_step)
+    substep_commits = True  # sub-stepped: the return mapping after every sub-step
     dissipation_kind = "plastic_work"        # what `dissipated` books (energy.csv column)
 
     def __init__(self, cells, A=None, density=None, no_compression=False, name="brake", law="brake",
@@ -119,14 +119,24 @@ class Brake(Truss):
         return force, energy, mass
 
     def _stretch_per_local_cell(self):
+        """Stretch of every local element at the field `u` as it is (not pulled)."""
         if not hasattr(self, "_lam_eval"):
             self._lam_eval = fem.Expression(self._lam_expr, np.array([[0.5]]))
-        self.pull_displacement()
         nc = len(self._ep)
         return self._lam_eval.eval(np.arange(nc, dtype=np.int32)).reshape(nc)
 
     def after_step(self, dt):
         """Return mapping at the new positions; books the plastic work of the owned elements."""
+        self.pull_displacement()
+        self._return_map()
+
+    def substep_commit(self, x, first):
+        """The return mapping at the sub-step's positions x (`substep_nodes()` order); the
+        plastic work of every sub-step is booked (the step's is their sum)."""
+        self._set_u_at(x)
+        self._return_map()
+
+    def _return_map(self):
         lam = self._stretch_per_local_cell()
         e = lam - 1.0 + self.initial_strain
         N, d_ep = return_map(e, self._ep, self._alpha, self._back, self.EA, self.plateau_force,

@@ -129,11 +129,7 @@ class FemComponent(Component):
         """f_int (n, 3) [N] at positions x (n, 3) [m] of `substep_nodes()`: the force form
         assembled on this rank's cells with u = x - X, the ranks' shares summed (collective;
         the same on every rank). Leaves `u` at x: every other use pulls the displacement."""
-        sub = self._sub
-        if sub is None:
-            sub = self._sub = _SubStepMap(self)
-        np.take(x, sub.rows, axis=0, out=sub.x)
-        np.subtract(sub.x, sub.X, out=sub.u)
+        sub = self._set_u_at(x)
         self._b[:] = 0.0
         self._force.assemble(self._b)
         if sub.inverse is not None:              # every node on this rank: a permutation
@@ -145,6 +141,15 @@ class FemComponent(Component):
 
     def substep_commit(self, x, first):
         """No internal variables to commit (an elastic component)."""
+
+    def _set_u_at(self, x):
+        """u = x - X on this rank's dofs for positions x (n, 3) of `substep_nodes()`."""
+        sub = self._sub
+        if sub is None:
+            sub = self._sub = _SubStepMap(self)
+        np.take(x, sub.rows, axis=0, out=sub.x)
+        np.subtract(sub.x, sub.X, out=sub.u)
+        return sub
 
     def strain_energy(self):
         """Stored strain energy [J] at the displacement last pulled (collective)."""

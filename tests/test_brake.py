@@ -123,3 +123,30 @@ def test_truss_refuses_plastic_law_and_brake_needs_one():
               law_params={"E": E, "plateau_force": NP})
     with pytest.raises(ValueError, match="needs an elastic-plastic law"):
         Brake(np.array([[0, 1]]), A=A, density=7850.0, law="linear", law_params={"E": E})
+
+
+def test_sub_stepped_brakes_match_the_plain_step(tmp_path):
+    """demos/brake_pressure.toml: the brake ropes' own step (1.4e-4 s) bound dt at 0.165 x the
+    net's; sub-stepped (3 sub-steps, dt bound at 2x their step: 0.41 x the net's) the plastic
+    work and the largest net displacement equal the plain run's at its own step to 0.2 %
+    (0.07 % and 0.03 % measured), and the energy balance stays below 1e-3 (3.3e-4)."""
+    import csv
+    import json
+    import os
+    from coupling import cli
+    demo = os.path.join(os.path.dirname(os.path.dirname(os.path.abspath(__file__))), "demos", "brake_pressure.toml")
+    res = {}
+    for mode in ("auto", "off"):
+        out = tmp_path / mode
+        assert cli.main(["run", demo, "--out", str(out), "--set", f'structure.sub_steps="{mode}"',
+                         "--set", "output.plots=false"]) == 0
+        s = json.load(open(out / "summary.json"))
+        last = list(csv.DictReader(open(out / "energy.csv")))[-1]
+        res[mode] = (float(last["plastic_work:brake_front"]), s["max_net_displacement"], s)
+    sub, plain = res["auto"], res["off"]
+    assert sub[2]["sub_steps"]["components"] == ["brake_front", "brake_back"]
+    assert sub[2]["dt_over_net"] > 2 * plain[2]["dt_over_net"]
+    assert plain[0] > 100.0                                 # the brakes yielded
+    assert sub[0] == pytest.approx(plain[0], rel=2e-3)
+    assert sub[1] == pytest.approx(plain[1], rel=2e-3)
+    assert sub[2]["max_energy_balance_error"] < 1e-3
