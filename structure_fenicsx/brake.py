@@ -120,10 +120,10 @@ class Brake(Truss):
 
     def _stretch_per_local_cell(self):
         """Stretch of every local element at the field `u` as it is (not pulled)."""
-        if not hasattr(self, "_lam_eval"):
+        if not hasattr(self, "_lam_eval"):   # built once: it runs after every (sub-)step
             self._lam_eval = fem.Expression(self._lam_expr, np.array([[0.5]]))
-        nc = len(self._ep)
-        return self._lam_eval.eval(np.arange(nc, dtype=np.int32)).reshape(nc)
+            self._local_cells = np.arange(len(self._ep), dtype=np.int32)
+        return self._lam_eval.eval(self._local_cells).reshape(len(self._ep))
 
     def after_step(self, dt):
         """Return mapping at the new positions; books the plastic work of the owned elements."""
