@@ -54,7 +54,7 @@ class ReactionsOutput(OutputObserver):
         super().open(out, sim, saved)
         sets = reaction_sets(sim, sim.scene["output"]["reactions"] == "anchors")
         self.names = [n for n, _, _ in sets]
-        self.groups = [(nodes, dofs) for _, nodes, dofs in sets]
+        self.groups = sim.structure.reaction_groups([(nodes, dofs) for _, nodes, dofs in sets])
         cols = ["t"] + [f"{n}.F{a}" for n in self.names for a in "xyz"]
         saved = saved or {}
         self.peak = dict(saved.get("peak", {n: 0.0 for n in self.names}))

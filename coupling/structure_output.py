@@ -58,16 +58,16 @@ class StructureRows(OutputObserver):
 def check_structure(sim, U, s, step, t):
     """RunStopped for a non-finite displacement or a node faster than checks.max_speed."""
     from .run_stopped import RunStopped
-    bad = ~np.isfinite(U).all(axis=1)
-    if bad.any():
-        node = int(np.nonzero(bad)[0][0])
+    if not np.isfinite(U).all():
+        node = int(np.nonzero(~np.isfinite(U).all(axis=1))[0][0])
         comp = next((c.name for c in s.components if node in set(c.node_ids().tolist())), "?")
         raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): node {node} of component {comp!r} has a "
                          f"non-finite displacement (is dt = {sim.dt:.3g} s too large?)")
     vmax = sim.scene["checks"]["max_speed"]
-    v = np.abs(s.state.v).reshape(-1, 3).max(axis=1) if s.state.n_owned else np.zeros(0)
+    v = np.abs(s.state.v)
     fast = s.comm.allreduce(float(v.max(initial=0.0)))
     if fast > vmax:
+        v = v.reshape(-1, 3).max(axis=1)
         node = int(np.argmax(v) + s.state.node_range[0]) if len(v) and v.max() == fast else -1
         raise RunStopped(f"blow-up at step {step} (t = {t:.6g} s): a structure node moves at {fast:.3g} m/s "
                          f"> checks.max_speed = {vmax:g} m/s" + (f" (node {node})" if node >= 0 else ""))

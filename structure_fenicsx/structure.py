@@ -23,13 +23,28 @@ from .nodal_state import NodalState
 
 
 def gather_global_displacement(state):
-    """(N, 3) global displacement on every rank (collective; for outputs, not the hot loop)."""
+    """(N, 3) global displacement on every rank, a new array (collective; for outputs, not
+    the hot loop). One rank: a copy, without the pickling allgather (~20 us per call)."""
+    if state.comm.size == 1:
+        return state.u.reshape(-1, 3).copy()
     parts = state.comm.allgather(state.u)
     return np.concatenate(parts).reshape(-1, 3)
 
 
-def gather_global(state, arr):
-    return np.concatenate(state.comm.allgather(arr)).reshape(-1, 3)
+class ReactionGroups:
+    """Node sets of `Structure.group_reactions` resolved on one rank: `parts` holds, per set,
+    its listed direction columns and the (columns, owned nodes) table of its flat local dofs
+    (a set's reaction is summed along its nodes, each column contiguous)."""
+
+    def __init__(self, state, groups):
+        self.parts = []
+        for nodes, dofs in groups:
+            _own, loc = state.owned_mask(np.asarray(nodes, dtype=np.int64))
+            cols = ["xyz".index(ch) for ch in dofs]
+            self.parts.append((cols, 3 * loc[None, :] + np.asarray(cols, dtype=np.int64)[:, None]))
+
+    def __len__(self):
+        return len(self.parts)
 
 
 class StableStepError(ValueError):
@@ -510,22 +525,26 @@ class Structure:
         (collective; one allreduce for all sets).
 
         groups: a list of (nodes, dofs) with nodes global ids and dofs a string of 'xyz'
-        letters: set k sums, over its nodes, the components of r = f_int - f_grav - f_load -
-        f_ext (the force the supports exert ON the structure) on its listed directions that
-        are held. A held direction listed by two sets counts in both. recompute: assemble
-        f_int at the current displacement (as `reactions`); False: use the f_int of the last
-        step, i.e. the reactions at that step's start t_n with the interface force of t_n
-        (what a run's output row at t_n reports; no assembly, the state is left untouched)."""
-        st = self.state
-        r = self.nodal_reactions(recompute)
+        letters, or that list's `reaction_groups` (resolved once for many calls): set k
+        sums, over its nodes, the components of r = f_int - f_grav - f_load - f_ext (the
+        force the supports exert ON the structure) on its listed directions that are held.
+        A held direction listed by two sets counts in both. recompute: assemble f_int at the
+        current displacement (as `reactions`); False: use the f_int of the last step, i.e.
+        the reactions at that step's start t_n with the interface force of t_n (what a run's
+        output row at t_n reports; no assembly, the state is left untouched)."""
+        r = self.nodal_reactions(recompute).reshape(-1)
         out = np.zeros((len(groups), 3))
-        for k, (nodes, dofs) in enumerate(groups):
-            own, loc = st.owned_mask(np.asarray(nodes, dtype=np.int64))
-            cols = ["xyz".index(ch) for ch in dofs]
-            out[k, cols] = r[loc][:, cols].sum(axis=0)
+        sel = groups if isinstance(groups, ReactionGroups) else self.reaction_groups(groups)
+        for k, (cols, flat) in enumerate(sel.parts):
+            out[k, cols] = r[flat].sum(axis=1)
         if self.comm.size > 1:
             out = self.comm.allreduce(out, op=MPI.SUM)
         return out
+
+    def reaction_groups(self, groups):
+        """`groups` (as for `group_reactions`) with this rank's node offsets and columns
+        looked up once: pass the result to `group_reactions` at every output row."""
+        return ReactionGroups(self.state, groups)
 
     def total_mass(self):
         """Total lumped mass [kg] of all components and point masses (collective)."""
