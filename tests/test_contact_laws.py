@@ -125,6 +125,19 @@ def test_default_law_uses_the_module_kernels():
     assert k.dem_step is system_step.dem_step and k.plane_contacts is walls.plane_contacts
 
 
+def test_another_laws_kernels_have_code_names_of_their_own():
+    """A law's kernel copies must not share the default kernels' code names (with them, a
+    freshly installed process ran the default law's plane contact differently after a
+    custom law's copies compiled in it: dem.contact_laws.kernels)."""
+    default = DemSystem().law.kernels
+    linear = LinearSpringDashpot(normal_stiffness=1e5).kernels
+    names = [k.py_func.__code__.co_name for k in (*default, *linear)]
+    assert len(set(names)) == len(names), names
+    for d, c in zip(default, linear):
+        assert c.py_func.__code__.co_qualname != d.py_func.__code__.co_qualname
+        assert c.py_func.__code__.co_code == d.py_func.__code__.co_code     # the same formula
+
+
 # ---- a toy law through the public registry: a frictionless linear spring, no dashpot
 @numba.njit
 def _toy_elastic(delta, R, par):
