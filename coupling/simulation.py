@@ -156,48 +156,70 @@ class Simulation:
         elif st["relax"] and st["dead_load"] in ("static", "auto") and self._static_dead_load() is not None:
             info = self._dead_load_info
         elif st["relax"]:
-            from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax, residual_max
-            safety = sc["time"]["safety"]
-            dt_r = safety * s.stable_dt()[0]        # every component's, sub-stepped or not
-            scale_to = None
-            if st["relax_mass_scaling"]:
-                mem = [self.limits[f"structure:{c.name}"] for c in s.components
-                       if c.cell_name == "triangle"]
-                scale_to = safety * min(mem) if mem else None
-            t0 = time.perf_counter()
-            try:
-                ok, steps, res = relax(s, dt_r, tol=st["relax_tolerance"], max_steps=st["relax_max_steps"],
-                                       mass_scale_to=scale_to, safety=safety,
-                                       tangent_masses=st["relax_mass_scaling"] and st["relax_masses"] == "tangent")
-            except RelaxationDiverged as e:
-                raise RunStopped(f"dead-load relaxation: {e}") from None
-            if not ok:
-                other = "; or try structure.relax_masses = \"members\"" if s.relax_masses == "tangent" else ""
-                raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
-                                 f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance"
-                                 + other)
-            s.reset_clock()
-            self.save_dead_load()
-            R = s.reactions()
-            # the supports balance the total applied load (weight + point loads, as vectors)
-            load = s.comm.allreduce((s.f_grav + s.f_load + s.state.f_ext).reshape(-1, 3).sum(axis=0))
-            info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
-                    "relax_masses": s.relax_masses,
-                    "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity)),
-                    "applied_load_N": load.tolist(), "reaction_imbalance_N": float(np.linalg.norm(R + load))}
-            if self.rank == 0:
-                print(f"dead-load equilibrium: {steps} relaxation steps, residual {res:.3g} N, support "
-                      f"reactions {np.linalg.norm(R):.6g} N balance the applied load (weight + point "
-                      f"loads) {np.linalg.norm(load):.6g} N to {info['reaction_imbalance_N']:.3g} N")
+            info = self._relax(st["relax_tolerance"])
         if info is not None and st["relax"] and "method" not in info and "initial_state" not in info:
             from .static_dead_load import equilibrium_signature
             info.update(method="relax", **equilibrium_signature(self))
             if getattr(self, "_static_failure", None):
                 info["static_failure"] = self._static_failure
-            if st["dead_load"] == "polish":
-                from .static_dead_load import polish
-                polish(self, info)
+            info.update(getattr(self, "_polished", {}))
         self.model.sync_net()
+        return info
+
+    def _relax(self, tol):
+        """Dynamic relaxation (kinetic damping) of the structure to tolerance tol, with
+        dead_load = "polish" the static solve tried from polish_from on (its figures or its
+        failure in self._polished); saves deadload.npz; returns the info dict (RunStopped if
+        the relaxation fails)."""
+        from structure_fenicsx.dynamic_relaxation import RelaxationDiverged, relax
+        sc, s = self.scene, self.structure
+        st = sc["structure"]
+        attempt = None
+        self._polished = {}
+        if st["dead_load"] == "polish":
+            def attempt_static():
+                from .static_dead_load import polish
+                ok, self._polished = polish(self)
+                return ok
+            attempt = (st["polish_from"], attempt_static)
+        safety = sc["time"]["safety"]
+        dt_r = safety * s.stable_dt()[0]        # every component's, sub-stepped or not
+        scale_to = None
+        if st["relax_mass_scaling"]:
+            mem = [self.limits[f"structure:{c.name}"] for c in s.components
+                   if c.cell_name == "triangle"]
+            scale_to = safety * min(mem) if mem else None
+        t0 = time.perf_counter()
+        try:
+            ok, steps, res = relax(s, dt_r, tol=tol, max_steps=st["relax_max_steps"],
+                                   mass_scale_to=scale_to, safety=safety,
+                                   tangent_masses=st["relax_mass_scaling"] and st["relax_masses"] == "tangent",
+                                   attempt=attempt)
+        except RelaxationDiverged as e:
+            raise RunStopped(f"dead-load relaxation: {e}") from None
+        if not ok:
+            other = "; or try structure.relax_masses = \"members\"" if s.relax_masses == "tangent" else ""
+            raise RunStopped(f"dead-load relaxation did not converge in {steps} steps "
+                             f"(residual {res:.3g} N); raise structure.relax_max_steps or relax_tolerance"
+                             + other)
+        s.reset_clock()
+        self.save_dead_load()
+        R = s.reactions()
+        # the supports balance the total applied load (weight + point loads, as vectors)
+        load = s.comm.allreduce((s.f_grav + s.f_load + s.state.f_ext).reshape(-1, 3).sum(axis=0))
+        info = {"relax_steps": steps, "relax_residual_N": res, "relax_wall_s": time.perf_counter() - t0,
+                "relax_masses": s.relax_masses,
+                "reaction_N": R.tolist(), "weight_N": s.total_mass() * float(np.linalg.norm(s.gravity)),
+                "applied_load_N": load.tolist(), "reaction_imbalance_N": float(np.linalg.norm(R + load))}
+        if self.rank == 0:
+            polished = self._polished.get("residual_N")
+            how = (f"{steps} relaxation steps, residual {res:.3g} N" if polished is None else
+                   f"{steps} relaxation steps to {res:.3g} N, then the static solve to {polished:.3g} N")
+            print(f"dead-load equilibrium: {how}, support reactions {np.linalg.norm(R):.6g} N balance "
+                  f"the applied load (weight + point loads) {np.linalg.norm(load):.6g} N to "
+                  f"{info['reaction_imbalance_N']:.3g} N")
+            if "static_failure" in self._polished:
+                print(f"dead load: {self._polished['static_failure']}; relaxed on to structure.relax_tolerance")
         return info
 
     def save_dead_load(self):

@@ -2,12 +2,12 @@
 
 `structure.dead_load = "static"`: solve statically, an error (RunStopped) if that fails;
 `"auto"`: solve statically and fall back to dynamic relaxation with a message when it fails
-(the displacement and the cables' friction state are put back first); `"polish"`: dynamic
-relaxation to `relax_tolerance`, then the static solve from the relaxed state (the same
-equilibrium as the relaxation, closed to the static tolerance; `polish_shift_m` says how far
-Newton moved the relaxed state). The result is reported
-in summary.json's `dead_load` (method, iterations, residual, potential energy, wall time).
-See docs/static.md.
+(the displacement and the cables' friction state are put back first); `"polish"` (the
+default): the relaxation calls `polish` once its residual is below `polish_from`, and the
+static solve closes the relaxation's equilibrium there (`polish_shift_m` says how far it
+moved the relaxed state), or, when it fails within its budget, puts the relaxed state back
+and the relaxation goes on. The result is reported in summary.json's `dead_load` (method,
+iterations, residual, potential energy, wall time). See docs/static.md.
 """
 import time
 
@@ -15,6 +15,11 @@ import numpy as np
 
 
 MAX_IT = 100      # Newton iterations per solve (the regularised fall-back gets 8x as many)
+# polish: the first equilibrium (regularised) and the whole solve within these many iterations,
+# else the relaxation goes on (measured from relaxations to 1e-3: T092 10 + 12, coarse
+# barrier 6 + 7, barrier.rope_elements = 2 8 + 19; rope_elements = 4 needs 60 + 59 and
+# mesh_size 0.25 several hundred, where relaxing on is cheaper)
+POLISH_FIRST, POLISH_BUDGET = 15, 60
 
 
 def potential_energy(structure):
@@ -110,10 +115,14 @@ def static_dead_load(sim):
     return info
 
 
-def polish(sim, info):
-    """After a relaxation: the static solve from the relaxed state (dead_load = "polish").
-    Updates `info` (method, iterations, residual, shift from the relaxed state, signature);
-    on failure the relaxed state is kept and the reason recorded."""
+def polish(sim):
+    """dead_load = "polish", called by the relaxation at polish_from: the static solve from
+    the relaxed state, its first equilibrium by pseudo-transient continuation scaled by the
+    tangent's diagonal (`StaticSolver.regularised`: the relaxed barrier's tangent is nearly
+    singular along the compressed net's bow modes, where Newton's steps overshoot), within
+    POLISH_FIRST / POLISH_BUDGET iterations. Returns (True, figures for summary.json) with
+    the equilibrium left in the structure, or (False, {"static_failure": why}) with the
+    relaxed state (displacement, friction state) put back (collective)."""
     from structure_fenicsx import static_solver
     s, st = sim.structure, sim.scene["structure"]
     t0 = time.perf_counter()
@@ -121,25 +130,19 @@ def polish(sim, info):
     u0, cables0 = s.state.u.copy(), _cable_states(s)
     solver = static_solver.StaticSolver(s)
     try:
-        ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=MAX_IT, load_steps=1)
+        ok, its, res = solver.solve(tol=st["static_tolerance"], max_it=MAX_IT, load_steps=1,
+                                    first="regularised", first_max_it=POLISH_FIRST,
+                                    budget=POLISH_BUDGET)
         extra = dict(solver.info)
     finally:
         solver.destroy()
     if not ok:
         _restore(s, u0, cables0)
-        info["static_failure"] = f"static polish failed after {its} iterations (residual {res:.3g} N); the relaxed state is kept"
-        if sim.rank == 0:
-            print("dead load: " + info["static_failure"])
-        return info
-    s.reset_clock()
-    sim.save_dead_load()
+        return False, {"static_failure": f"static polish failed after {its} iterations (residual {res:.3g} N)"}
     shift = float(np.linalg.norm(s.displacement() - U0, axis=1).max())
-    info.update(method="relax+static", static_iterations=its,
-                friction_iterations=extra["friction_iterations"], residual_N=res,
-                static_wall_s=time.perf_counter() - t0, polish_shift_m=shift,
-                reaction_N=s.reactions().tolist())
-    info.update(equilibrium_signature(sim))
     if sim.rank == 0:
         print(f"dead-load equilibrium polished (static): {its} Newton iterations, residual "
               f"{res:.3g} N, moved the relaxed state by at most {shift:.3g} m")
-    return info
+    return True, {"method": "relax+static", "static_iterations": its,
+                  "friction_iterations": extra["friction_iterations"], "residual_N": res,
+                  "static_wall_s": time.perf_counter() - t0, "polish_shift_m": shift}

@@ -242,8 +242,15 @@ class _TangentMasses:
 
 
 def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, mass_scale_to=None,
-          safety=0.8, adapt=True, max_backoffs=10, tangent_masses=False):
+          safety=0.8, adapt=True, max_backoffs=10, tangent_masses=False, attempt=None):
     """Run kinetic-damping dynamic relaxation; returns (converged, steps, residual [N]).
+
+    attempt: (tol_a, fn): at the first residual check at or below tol_a x the largest
+    applied nodal force (or at convergence, if that comes first) fn() is called once
+    (collective), e.g. a static solve from there: True ends the relaxation as converged
+    (fn has left the structure in equilibrium; the residual returned is the check's), False
+    means fn has put the displacement and the components' states back, and the relaxation
+    goes on from rest, its masses and step as they were.
 
     mass_scale_to [s]: if given, components whose stable step is below it relax with
     fictitious masses (`_scale_masses`) and the step becomes min(mass_scale_to, safety x the
@@ -257,15 +264,16 @@ def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, m
     (naming the node) or when the step stays unstable after `max_backoffs` back-offs."""
     with structure.plain_steps():        # its own masses and step: no sub-steps
         return _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt,
-                      max_backoffs, tangent_masses)
+                      max_backoffs, tangent_masses, attempt)
 
 
 def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safety, adapt, max_backoffs,
-           tangent_masses):
+           tangent_masses, attempt):
     st = structure.state
     f_scale = structure.comm.allreduce(
         float(np.abs(np.where(structure.free, structure.f_grav + structure.f_load, 0.0)).max(initial=0.0)), op=MPI.MAX)
     target = max(tol * f_scale, atol)
+    attempt_at = max(attempt[0] * f_scale, target) if attempt is not None else None
     damping, structure.damping = structure.damping, 0.0
     m_true = None
     if mass_scale_to is not None and mass_scale_to > dt:
@@ -313,6 +321,15 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 if not finite:
                     raise RelaxationDiverged(_nonfinite_message(structure, r, k))
                 res = structure.comm.allreduce(float(np.abs(r).max(initial=0.0)), op=MPI.MAX)
+                if attempt_at is not None and res <= attempt_at:
+                    attempt_at = None
+                    if attempt[1]():
+                        return True, k, res
+                    st.v[:] = 0.0
+                    structure._started = False
+                    ke_old, since = 0.0, 0
+                    if guard is not None:
+                        guard.snapshot()
                 if res <= target:
                     return True, k, res
                 if tm is not None and tm.at_check(k, res):

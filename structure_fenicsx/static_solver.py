@@ -7,7 +7,7 @@ Tangent: the global K = sum_c P_c^T K_c P_c of `tangent.GlobalTangent` (every co
 own: the UFL components differentiate their force forms, the sliding cable gives its dense
 path block), held dofs with identity rows and the residual row u_i - u_i,held. A component
 that gives no tangent is refused with a message naming it (use `dynamic_relaxation.relax`).
-Linear solves: LU (MUMPS when PETSc has it, which also runs on several ranks).
+Linear solves: LU (one rank: PETSc's own, AMD ordering; several: MUMPS, `_lu_options`).
 
 Line search: "auto" (default) tries the L2 line search (measured 3x fewer iterations on a
 pinned prestressed net sagging under gravity: 9-13 against 35-42 with backtracking) and, if it
@@ -26,6 +26,9 @@ from petsc4py import PETSc
 from . import compat
 from .dynamic_relaxation import residual_max
 from .tangent import GlobalTangent
+
+
+_LAGGED = 8       # modified Newton steps after a friction update before a full Newton
 
 
 class StaticSolveError(RuntimeError):
@@ -70,9 +73,7 @@ class StaticSolver:
         self.linesearch = linesearch
         first = "l2" if linesearch == "auto" else linesearch
         defaults = {"snes_type": "newtonls", "snes_linesearch_type": first, "ksp_type": "preonly",
-                    "pc_type": "lu"}
-        if "mumps" in _solver_packages():
-            defaults["pc_factor_mat_solver_type"] = "mumps"
+                    "pc_type": "lu", **_lu_options(self.comm)}
         defaults.update(options or {})
         for k, v in defaults.items():
             opts[prefix + k] = v
@@ -85,6 +86,10 @@ class StaticSolver:
         self.ksp = None
         self.history = []
         self.calls = []
+        self._regularised_first = False
+        self._budget, self._spent = None, 0
+        self._J0 = self._ksp0 = None
+        self.lagged_steps = 0
 
     # -- callbacks --------------------------------------------------------------------------
     def _set_u(self, x):
@@ -142,20 +147,23 @@ class StaticSolver:
         return f_scale
 
     # -- solve ------------------------------------------------------------------------------
-    def newton(self, tol=1e-10, max_it=50, atol=0.0):
+    def newton(self, tol=1e-10, max_it=50, atol=0.0, total=None):
         """Newton (SNES) from the current displacement at the current friction state and load
-        factor; PETSc errors (a singular tangent) count as a failure. Returns (converged,
-        iterations)."""
+        factor; PETSc errors (a singular tangent) count as a failure. max_it per line search
+        tried, `total` (None: no bound) for them together. Returns (converged, iterations)."""
         st = self.s.state
-        self._max_it = int(max_it)
         self._scales(tol, atol)
         self.u_held = st.u[self.fixed_local].copy()
-        self.snes.setTolerances(rtol=0.0, atol=self._target, stol=0.0, max_it=int(max_it))
         u0 = st.u.copy()
         tries = ["l2", "bt"] if self.linesearch == "auto" else [self.linesearch]
         its = 0
         self.converged_reason = 0
         for ls in tries:
+            n = int(max_it) if total is None else min(int(max_it), int(total) - its)
+            if n < 1:
+                break
+            self._max_it = n
+            self.snes.setTolerances(rtol=0.0, atol=self._target, stol=0.0, max_it=n)
             compat.set_snes_linesearch_type(self.snes, self._prefix, ls)
             self.snes.setFromOptions()
             self.snes.setConvergenceTest(self._converged)
@@ -174,29 +182,32 @@ class StaticSolver:
             st.u[:] = u0
         return self.converged_reason > 0, its
 
-    def regularised(self, tol=1e-10, max_it=400, atol=0.0):
+    def regularised(self, tol=1e-10, max_it=400, atol=0.0, scale="mass"):
         """Pseudo-transient continuation from the current displacement: Newton steps on
         (K + a M) du = -R, M the lumped masses, a [1/s^2] starting at the tangent's largest
         diagonal over the largest mass (a step that starts like a stiff explicit one) and
         divided by 2 after a step that lowered ||R|| (it tends to a pure Newton step,
         quadratic convergence), times 4 after a rejected step (non-finite or ||R|| up more
-        than 100x above the lowest so far). A slack or unstressed start (zero tangent) is no problem: the term a M
-        keeps the system regular. The equilibrium R = 0 is not changed by a. Returns
-        (converged, iterations)."""
+        than 100x above the lowest so far). A slack or unstressed start (zero tangent) is no
+        problem: the term a M keeps the system regular. The equilibrium R = 0 is not changed
+        by a. scale = "diagonal": M = |diag K| at the start (floored at 1e-6 of its largest
+        entry) instead of the masses, i.e. a Levenberg-Marquardt damping in the tangent's own
+        scale: from T092's barrier relaxed to 1e-3, 10 iterations against 20 with the masses
+        (no use at an unstressed start, whose tangent is zero where slack members will carry
+        load). Returns (converged, iterations)."""
         s, st = self.s, self.s.state
         self._max_it = int(max_it)
         self._scales(tol, atol)
         self.u_held = st.u[self.fixed_local].copy()
-        m = np.where(st.m > 0, st.m, 0.0)
+        if scale == "diagonal":
+            self._assemble_tangent()
+            m = np.where(self.fixed_local, 0.0, np.abs(self.J.getDiagonal().getArray()))
+        else:
+            m = np.where(st.m > 0, st.m, 0.0)
         mmax = self.comm.allreduce(float(m.max(initial=0.0)), op=MPI.MAX)
         self._m_reg = np.maximum(m, 1e-6 * mmax) if mmax > 0 else np.ones_like(m)
         if self.ksp is None:
-            self.ksp = PETSc.KSP().create(self.comm)
-            self.ksp.setType("preonly")
-            pc = self.ksp.getPC()
-            pc.setType("lu")
-            if "mumps" in _solver_packages():
-                pc.setFactorSolverType("mumps")
+            self.ksp = _lu_solver(self.comm)
         self.shift = 0.0
         self._assemble_tangent()
         dmax = self.comm.allreduce(float(np.abs(self.J.getDiagonal().getArray()[~self.fixed_local]).max(initial=0.0)), op=MPI.MAX)
@@ -249,14 +260,91 @@ class StaticSolver:
     def _norm(self, r):
         return float(np.sqrt(self.comm.allreduce(float(r @ r), op=MPI.SUM)))
 
+    def _left(self):
+        """Iterations left in this solve's budget (None: unbounded)."""
+        return None if self._budget is None else self._budget - self._spent
+
+    def _cap(self, n):
+        left = self._left()
+        return n if left is None else min(n, left)
+
     def _equilibrium(self, tol, max_it, atol):
-        ok, its = self.newton(tol=tol, max_it=max_it, atol=atol)
+        ok, its, how = self._equilibrium_once(tol, max_it, atol)
+        self._spent += its
+        return ok, its, how
+
+    def _equilibrium_once(self, tol, max_it, atol):
+        if self._cap(1) < 1:
+            self.calls.append(("over budget", self._budget))
+            return False, 0, "over budget"
+        if self._regularised_first:
+            self._regularised_first = False
+            ok, its = self.regularised(tol=tol, max_it=self._cap(self._first_max_it or 8 * max_it), atol=atol,
+                                       scale="diagonal")
+            self.calls.append(("regularised", 0, its, ok))
+            return ok, its, "regularised"
+        ok, its = self.newton(tol=tol, max_it=max_it, atol=atol, total=self._left())
         if ok:
             self.calls.append(("newton", its))
             return True, its, "newton"
-        ok, its2 = self.regularised(tol=tol, max_it=8 * max_it, atol=atol)
+        if self._cap(1) <= its:
+            self.calls.append(("newton", its, "over budget"))
+            return False, its, "newton"
+        ok, its2 = self.regularised(tol=tol, max_it=self._cap(8 * max_it) - its, atol=atol)
         self.calls.append(("regularised", its, its2, ok))
         return ok, its + its2, "regularised"
+
+    def _factor_at_solution(self):
+        """Keep a copy of the tangent at the current (converged) state for `_near_equilibrium`
+        (factorised at its first use)."""
+        self._assemble_tangent()
+        if self._J0 is None:
+            self._J0 = self.J.copy()
+            self._ksp0 = _lu_solver(self.comm)
+        else:
+            self.J.copy(self._J0, structure=PETSc.Mat.Structure.SAME_NONZERO_PATTERN)
+        self._ksp0.setOperators(self._J0)
+
+    def _near_equilibrium(self, tol, max_it, atol):
+        """The equilibrium after a friction update (the chain lengths changed a little, the
+        tangent hardly): modified Newton with the tangent factorised at the last equilibrium,
+        up to _LAGGED steps while each at least halves ||R|| (a step then costs a residual
+        and a back-substitution); else `_equilibrium`, whose solution gives the next
+        factorisation. Returns (converged, full iterations, method)."""
+        if self._J0 is not None:
+            st = self.s.state
+            self._scales(tol, atol)
+            self.u_held = st.u[self.fixed_local].copy()
+            u0 = st.u.copy()
+            r = self._residual_array()
+            rn = self._norm(r)
+            du, rhs = self._J0.createVecRight(), self._J0.createVecLeft()
+            try:
+                for k in range(_LAGGED + 1):
+                    if rn <= self._target:
+                        self.lagged_steps += k
+                        return True, 0, "lagged"
+                    if k == _LAGGED:
+                        break
+                    rhs.getArray()[:] = -r
+                    try:
+                        self._ksp0.solve(rhs, du)
+                    except PETSc.Error:              # e.g. a zero pivot: a full solve instead
+                        break
+                    st.u += du.getArray(readonly=True)
+                    r = self._residual_array()
+                    rn_new = self._norm(r)
+                    if not (rn_new <= 0.5 * rn):
+                        break
+                    rn = rn_new
+            finally:
+                du.destroy()
+                rhs.destroy()
+            st.u[:] = u0
+        ok, n, how = self._equilibrium(tol, max_it, atol)
+        if ok:
+            self._factor_at_solution()
+        return ok, n, how
 
     def _friction_cables(self):
         """The components with static history variables (Component.static_history)."""
@@ -295,11 +383,12 @@ class StaticSolver:
         Lscale = max(c.static_history()[1] for c in cables)
         L = self._get_L(cables)
         Gs, Fs = [], []
+        self._factor_at_solution()
         for k in range(1, max_iterations + 1):
             G = self._return_map(cables)
             f = G - L
             if np.abs(f).max() <= friction_tol * Lscale:
-                ok, n, how = self._equilibrium(tol, max_it, atol)    # at the committed state
+                ok, n, how = self._near_equilibrium(tol, max_it, atol)    # at the committed state
                 return ok, its + n, k - 1, methods + [how]
             Gs.append(G.copy())
             Fs.append(f.copy())
@@ -314,17 +403,23 @@ class StaticSolver:
                     L_new = cand
             self._set_L(cables, L_new)
             L = L_new
-            ok, n, how = self._equilibrium(tol, max_it, atol)
+            ok, n, how = self._near_equilibrium(tol, max_it, atol)
             its += n
             methods.append(how)
             if not ok:
                 return False, its, k, methods
         return False, its, max_iterations, methods
 
-    def solve(self, tol=1e-10, max_it=50, atol=0.0, load_steps=1, friction_tol=1e-10,
-              max_friction_iterations=200):
+    def solve(self, tol=1e-10, max_it=50, atol=0.0, load_steps=1, friction_tol=1e-13,
+              max_friction_iterations=200, first="newton", first_max_it=None, budget=None):
         """Equilibrium from the current displacement; returns (converged, iterations,
         residual [N]).
+
+        first = "regularised": the first equilibrium of the solve by `regularised` with the
+        tangent's diagonal as scale (at most first_max_it iterations; default 8 max_it)
+        instead of Newton: from a relaxed state near an equilibrium whose tangent is nearly
+        singular (T092's barrier relaxed to 1e-3: 10 iterations against Newton's 57).
+        budget: at most this many iterations in all (a failure beyond), None: no bound.
 
         Loads (gravity, point loads, f_ext) are applied in `load_steps` equal increments of
         the load factor; at each, Newton (SNES) at the committed friction state, falling back
@@ -336,6 +431,11 @@ class StaticSolver:
         s, st = self.s, self.s.state
         if not (tol >= 0 and atol >= 0 and max_it >= 1 and load_steps >= 1):
             raise ValueError("static solve: tol, atol must be >= 0, max_it, load_steps >= 1")
+        if first not in ("newton", "regularised"):
+            raise ValueError(f"static solve: first must be 'newton' or 'regularised', not {first!r}")
+        self._regularised_first = first == "regularised"
+        self._first_max_it = first_max_it
+        self._budget, self._spent = budget, 0
         its = fric_its = 0
         methods = []
         ok = True
@@ -354,7 +454,7 @@ class StaticSolver:
         st.v[:] = 0.0
         s._started = False
         self.info = {"load_steps": int(load_steps), "iterations": int(its),
-                     "friction_iterations": int(fric_its),
+                     "friction_iterations": int(fric_its), "lagged_steps": int(self.lagged_steps),
                      "regularised": "regularised" in methods,
                      "reached_load_factor": done / float(load_steps)}
         self.converged_reason = 1 if ok else -1
@@ -364,10 +464,34 @@ class StaticSolver:
         opts = PETSc.Options()
         for k in self._keys:
             opts.delValue(self._prefix + k)
-        for obj in [self.snes, self.x, self.F, self.ksp]:
+        for obj in [self.snes, self.x, self.F, self.ksp, self._ksp0, self._J0]:
             if obj is not None:
                 obj.destroy()
         self.K.destroy()
+
+
+def _lu_options(comm):
+    """The LU factorisation's PETSc options: on one rank PETSc's own with the approximate
+    minimum degree ordering (T092's tangent, 5 472 dofs: 6.8 ms per numeric factorisation
+    against MUMPS's 16 ms and nested dissection's 12.5 ms), on several ranks MUMPS (PETSc's
+    own LU is sequential; without MUMPS PETSc's default, which then refuses)."""
+    if comm.size == 1:
+        return {"pc_factor_mat_solver_type": "petsc", "pc_factor_mat_ordering_type": "amd"}
+    return {"pc_factor_mat_solver_type": "mumps"} if "mumps" in _solver_packages() else {}
+
+
+def _lu_solver(comm):
+    """A KSP that applies the LU factorisation of its operator (`_lu_options`)."""
+    ksp = PETSc.KSP().create(comm)
+    ksp.setType("preonly")
+    pc = ksp.getPC()
+    pc.setType("lu")
+    lu = _lu_options(comm)
+    if "pc_factor_mat_solver_type" in lu:
+        pc.setFactorSolverType(lu["pc_factor_mat_solver_type"])
+    if "pc_factor_mat_ordering_type" in lu:
+        pc.setFactorOrdering(lu["pc_factor_mat_ordering_type"])
+    return ksp
 
 
 def _solver_packages():

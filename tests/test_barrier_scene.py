@@ -52,7 +52,8 @@ def test_mass_scaled_relaxation_reaches_the_same_kind_of_equilibrium(tmp_path):
     again with the tangent's (the net's pendulum swing no longer sets the count: measured
     26 150 / 14 000 / 3 600 steps), the true masses restored afterwards, and an equilibrium to
     the same tolerance with the supports carrying the weight."""
-    sets = ["barrier.mesh_size=1.0", "barrier.net_hanging_length=10.0", "time.end=0.01"]
+    sets = ["barrier.mesh_size=1.0", "barrier.net_hanging_length=10.0", "time.end=0.01",
+            'structure.dead_load="relax"']
     runs = {}
     modes = {"false": ["structure.relax_mass_scaling=false"],
              "members": ["structure.relax_masses=members"], "tangent": []}

@@ -54,12 +54,12 @@ def test_unknown_dead_load_method_is_a_scene_error():
 
 
 def test_polished_dead_load_equals_the_tight_relaxation():
-    """Where both find the same equilibrium: relaxation to the scene's 1e-5 then the static
-    solve ("polish") lands on the state a 1e-9 relaxation reaches: displacements equal to
-    1e-6 m (measured ~2e-11 m), reactions = weight to 1e-6 for both. Frictionless rope (the
-    friction state would make the two paths differ at ~1e-6 m)."""
+    """Where both find the same equilibrium: relaxation to 1e-5 then the static solve
+    ("polish" from 1e-5) lands on the state a 1e-9 relaxation reaches: displacements equal
+    to 1e-6 m (measured ~2e-11 m), reactions = weight to 1e-6 for both. Frictionless rope
+    (the friction state would make the two paths differ at ~1e-6 m)."""
     fr = ["sliding_cable.0.friction=0.0"]
-    a, ia = dead_load("polish", fr)
+    a, ia = dead_load("polish", fr + ["structure.polish_from=1e-5"])
     b, ib = dead_load("relax", fr + ["structure.relax_tolerance=1e-9"])
     assert ia["method"] == "relax+static" and ib["method"] == "relax"
     assert 0.0 < ia["polish_shift_m"] < 1e-3
@@ -69,5 +69,27 @@ def test_polished_dead_load_equals_the_tight_relaxation():
     for info in (ia, ib):
         W = info["weight_N"]
         assert abs(np.linalg.norm(info["reaction_N"]) - W) <= 1e-6 * W
+    a.destroy()
+    b.destroy()
+
+
+def test_default_dead_load_is_relaxation_then_static_solve():
+    """The default ("polish" from 1e-3) with the rope's friction: the relaxation stops at
+    1e-3 of the largest nodal load and the static solve closes the equilibrium (residual
+    <= static_tolerance-sized, far below the relaxation's 1e-5 target), the supports carry
+    the weight to 1e-6, and the state is the 1e-5 relaxation's equilibrium up to the
+    friction state's path dependence (measured 0.13 mm apart, potential energy 4e-7
+    relative; the T092 net's nearby equilibria lie centimetres apart)."""
+    a, ia = dead_load("polish")
+    b, ib = dead_load("relax")
+    s = a.structure
+    f_max = np.abs(np.where(s.free, s.f_grav + s.f_load, 0.0)).max()
+    assert ia["method"] == "relax+static" and ib["method"] == "relax"
+    assert ia["relax_residual_N"] <= 1e-3 * f_max and ia["relax_steps"] < ib["relax_steps"]
+    assert ia["residual_N"] <= 1e-6 * f_max < ib["relax_residual_N"]
+    W = ia["weight_N"]
+    assert abs(np.linalg.norm(ia["reaction_N"]) - W) <= 1e-6 * W
+    assert np.abs(s.displacement() - b.structure.displacement()).max() <= 1e-3
+    assert abs(ia["potential_energy_J"] - ib["potential_energy_J"]) <= 1e-5 * abs(ib["potential_energy_J"])
     a.destroy()
     b.destroy()
