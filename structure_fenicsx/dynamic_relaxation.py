@@ -250,7 +250,7 @@ def relax(structure, dt, tol=1e-6, atol=0.0, max_steps=200000, check_every=50, m
     (collective), e.g. a static solve from there: True ends the relaxation as converged
     (fn has left the structure in equilibrium; the residual returned is the check's), False
     means fn has put the displacement and the components' states back, and the relaxation
-    goes on from rest, its masses and step as they were.
+    goes on with its velocities, masses and step as they were.
 
     mass_scale_to [s]: if given, components whose stable step is below it relax with
     fictitious masses (`_scale_masses`) and the step becomes min(mass_scale_to, safety x the
@@ -323,13 +323,12 @@ def _relax(structure, dt, tol, atol, max_steps, check_every, mass_scale_to, safe
                 res = structure.comm.allreduce(float(np.abs(r).max(initial=0.0)), op=MPI.MAX)
                 if attempt_at is not None and res <= attempt_at:
                     attempt_at = None
+                    v, started = st.v.copy(), structure._started
                     if attempt[1]():
                         return True, k, res
-                    st.v[:] = 0.0
-                    structure._started = False
-                    ke_old, since = 0.0, 0
-                    if guard is not None:
-                        guard.snapshot()
+                    st.v[:] = v                 # on as if it had not been tried
+                    structure._started = started
+                    structure.internal_force()  # f_int at u again (the step guard reads it)
                 if res <= target:
                     return True, k, res
                 if tm is not None and tm.at_check(k, res):

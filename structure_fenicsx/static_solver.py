@@ -307,44 +307,49 @@ class StaticSolver:
 
     def _near_equilibrium(self, tol, max_it, atol):
         """The equilibrium after a friction update (the chain lengths changed a little, the
-        tangent hardly): modified Newton with the tangent factorised at the last equilibrium,
-        up to _LAGGED steps while each at least halves ||R|| (a step then costs a residual
-        and a back-substitution); else `_equilibrium`, whose solution gives the next
+        tangent hardly): `_lagged` first, else `_equilibrium`, whose solution gives the next
         factorisation. Returns (converged, full iterations, method)."""
-        if self._J0 is not None:
-            st = self.s.state
-            self._scales(tol, atol)
-            self.u_held = st.u[self.fixed_local].copy()
-            u0 = st.u.copy()
-            r = self._residual_array()
-            rn = self._norm(r)
-            du, rhs = self._J0.createVecRight(), self._J0.createVecLeft()
-            try:
-                for k in range(_LAGGED + 1):
-                    if rn <= self._target:
-                        self.lagged_steps += k
-                        return True, 0, "lagged"
-                    if k == _LAGGED:
-                        break
-                    rhs.getArray()[:] = -r
-                    try:
-                        self._ksp0.solve(rhs, du)
-                    except PETSc.Error:              # e.g. a zero pivot: a full solve instead
-                        break
-                    st.u += du.getArray(readonly=True)
-                    r = self._residual_array()
-                    rn_new = self._norm(r)
-                    if not (rn_new <= 0.5 * rn):
-                        break
-                    rn = rn_new
-            finally:
-                du.destroy()
-                rhs.destroy()
-            st.u[:] = u0
+        if self._J0 is not None and self._lagged(tol, atol):
+            return True, 0, "lagged"
         ok, n, how = self._equilibrium(tol, max_it, atol)
         if ok:
             self._factor_at_solution()
         return ok, n, how
+
+    def _lagged(self, tol, atol):
+        """Modified Newton with the tangent factorised at the last equilibrium: up to _LAGGED
+        steps while each at least halves ||R|| (a step costs a residual and a
+        back-substitution). True if converged (u left there), else u put back."""
+        st = self.s.state
+        self._scales(tol, atol)
+        self.u_held = st.u[self.fixed_local].copy()
+        u0 = st.u.copy()
+        r = self._residual_array()
+        rn = self._norm(r)
+        du, rhs = self._J0.createVecRight(), self._J0.createVecLeft()
+        try:
+            for k in range(_LAGGED + 1):
+                if rn <= self._target:
+                    self.lagged_steps += k
+                    return True
+                if k == _LAGGED:
+                    break
+                rhs.getArray()[:] = -r
+                try:
+                    self._ksp0.solve(rhs, du)
+                except PETSc.Error:              # e.g. a zero pivot: a full solve instead
+                    break
+                st.u += du.getArray(readonly=True)
+                r = self._residual_array()
+                rn_new = self._norm(r)
+                if not (rn_new <= 0.5 * rn):
+                    break
+                rn = rn_new
+        finally:
+            du.destroy()
+            rhs.destroy()
+        st.u[:] = u0
+        return False
 
     def _friction_cables(self):
         """The components with static history variables (Component.static_history)."""

@@ -93,3 +93,18 @@ def test_default_dead_load_is_relaxation_then_static_solve():
     assert abs(ia["potential_energy_J"] - ib["potential_energy_J"]) <= 1e-5 * abs(ib["potential_energy_J"])
     a.destroy()
     b.destroy()
+
+
+def test_failed_polish_relaxes_on_as_if_not_tried(monkeypatch):
+    """A static solve that fails within its budget (here forced: one iteration for the first
+    equilibrium) puts the relaxed state back, and the same relaxation goes on: the same steps
+    and the same dead load as `dead_load = "relax"`, bit for bit, with the reason recorded."""
+    from coupling import static_dead_load
+    monkeypatch.setattr(static_dead_load, "POLISH_FIRST", 1)
+    a, ia = dead_load("polish")
+    b, ib = dead_load("relax")
+    assert ia["method"] == "relax" and "static polish failed" in ia["static_failure"]
+    assert ia["relax_steps"] == ib["relax_steps"]
+    assert np.array_equal(a.structure.displacement(), b.structure.displacement())
+    a.destroy()
+    b.destroy()
