@@ -16,9 +16,9 @@ import numpy as np
 
 MAX_IT = 100      # Newton iterations per solve (the regularised fall-back gets 8x as many)
 # polish: the first equilibrium (regularised) and the whole solve within these many iterations,
-# else the relaxation goes on (measured from relaxations to 1e-3: T092 10 + 12, coarse
-# barrier 6 + 7, barrier.rope_elements = 2 8 + 19; rope_elements = 4 needs 60 + 59 and
-# mesh_size 0.25 several hundred, where relaxing on is cheaper)
+# else the relaxation goes on (measured from relaxations to 1e-3, first + the rest: T092
+# 10 + 5, barrier.mesh_size = 1.0 6 + 1; barrier.rope_elements = 4's first needs 60 and
+# mesh_size 0.25's several hundred, where relaxing on is cheaper)
 POLISH_FIRST, POLISH_BUDGET = 15, 60
 
 
