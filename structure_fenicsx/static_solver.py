@@ -199,18 +199,18 @@ class StaticSolver:
         self._max_it = int(max_it)
         self._scales(tol, atol)
         self.u_held = st.u[self.fixed_local].copy()
+        self.shift = 0.0
+        self._assemble_tangent()
+        diag = np.abs(self.J.getDiagonal().getArray())
         if scale == "diagonal":
-            self._assemble_tangent()
-            m = np.where(self.fixed_local, 0.0, np.abs(self.J.getDiagonal().getArray()))
+            m = np.where(self.fixed_local, 0.0, diag)
         else:
             m = np.where(st.m > 0, st.m, 0.0)
         mmax = self.comm.allreduce(float(m.max(initial=0.0)), op=MPI.MAX)
         self._m_reg = np.maximum(m, 1e-6 * mmax) if mmax > 0 else np.ones_like(m)
         if self.ksp is None:
             self.ksp = _lu_solver(self.comm)
-        self.shift = 0.0
-        self._assemble_tangent()
-        dmax = self.comm.allreduce(float(np.abs(self.J.getDiagonal().getArray()[~self.fixed_local]).max(initial=0.0)), op=MPI.MAX)
+        dmax = self.comm.allreduce(float(diag[~self.fixed_local].max(initial=0.0)), op=MPI.MAX)
         r = self._residual_array()
         rn = self._norm(r)
         # near an equilibrium (a restart: after a friction update) start near a Newton step
@@ -287,10 +287,12 @@ class StaticSolver:
         if ok:
             self.calls.append(("newton", its))
             return True, its, "newton"
-        if self._cap(1) <= its:
+        left = self._left()
+        if left is not None and left - its < 1:
             self.calls.append(("newton", its, "over budget"))
             return False, its, "newton"
-        ok, its2 = self.regularised(tol=tol, max_it=self._cap(8 * max_it) - its, atol=atol)
+        n = 8 * max_it if left is None else min(8 * max_it, left - its)
+        ok, its2 = self.regularised(tol=tol, max_it=n, atol=atol)
         self.calls.append(("regularised", its, its2, ok))
         return ok, its + its2, "regularised"
 

@@ -44,6 +44,24 @@ def test_snes_equals_dynamic_relaxation_on_sagging_net():
     s1.destroy(); s2.destroy()
 
 
+def test_newton_that_runs_out_falls_back_to_the_regularised_solve():
+    """Newton cut to 3 iterations per line search does not converge on the sagging net
+    (9-13 iterations needed); without a budget the regularised solve then takes over (22
+    iterations measured) and reaches the same equilibrium as the full Newton solve (1e-8
+    relative)."""
+    s1, s2 = sagging_net(), sagging_net()
+    ok, _, _ = static_solver.solve(s1, tol=1e-10, max_it=50)
+    solver = static_solver.StaticSolver(s2)
+    try:
+        ok2, its, _ = solver.solve(tol=1e-10, max_it=3)
+        assert ok and ok2 and solver.calls[0][0] == "regularised" and solver.calls[0][1] >= 1
+    finally:
+        solver.destroy()
+    U1, U2 = s1.displacement(), s2.displacement()
+    assert np.abs(U1 - U2).max() <= 1e-8 * np.abs(U1).max()
+    s1.destroy(); s2.destroy()
+
+
 def test_snes_wrinkling_net_with_slack_ropes_equilibrium():
     """Corner-pinned net with wrinkling, hung from tension-only ropes (unstressed at rest: zero
     tangent there) and a point load: converges; reactions = weight + load; ropes in tension."""
