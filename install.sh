@@ -22,17 +22,16 @@ fi
 if ! .venv/bin/python -c "import coupling.cli" 2>/dev/null || [ pyproject.toml -nt .venv/.installed ]; then
   .venv/bin/pip install -q --no-build-isolation --no-deps -e . && touch .venv/.installed
 fi
-# Warm the caches once (Numba kernels: __pycache__; FFCx forms: ~/.cache/fenics), so that the
-# first run after installing starts as fast as later ones: one step of the small demo and of
-# T092 (its dead load off), plus the static solver's tangent forms on a small net.
+# Warm the caches once (Numba kernels: __pycache__; FFCx forms: ~/.cache/fenics; matplotlib's
+# font list), so that the first run after installing is as fast as later ones: the first step
+# of the small demo, and the default job up to t = 0.05 s (its dead load, the rock's first
+# contact with the net, every output), plus the static solver's tangent forms on a small net.
 # ROCKFALL_NO_WARM=1 skips it.
 if [ -z "${ROCKFALL_NO_WARM:-}" ]; then
   warm="$(mktemp -d)"
   SECONDS=0
-  for scene in demos/sphere_on_net.toml demos/t092.toml; do
-    .venv/bin/rockfall run "$scene" --out "$warm/$(basename "$scene" .toml)" --set time.end=1e-9 \
-      --set output.plots=false --set output.xdmf=false --set structure.relax=false > /dev/null
-  done
+  .venv/bin/rockfall run demos/sphere_on_net.toml --out "$warm/sphere_on_net" --set time.end=1e-9 > /dev/null
+  .venv/bin/rockfall run demos/t092.toml --out "$warm/t092" --set time.end=0.05 > /dev/null
   sed '/^\[time\]/,/^dt = /d' demos/net_sag.toml > "$warm/net.toml"
   .venv/bin/rockfall static "$warm/net.toml" --out "$warm/static" > /dev/null
   rm -rf "$warm"

@@ -317,7 +317,10 @@ class TriangleSet:
         e = int(dI[k - 1, 2])
         first = np.zeros(k + 1, np.int64)
         first[1:] = dI[:, 2]
-        return (dI[:, 0].copy(), dP[:, 0:3], dP[:, 3:6], dP[:, 6], dP[:, 7], first,
+        # contiguous columns: a kernel taking them compiles once (numba types a strided view
+        # as layout A, but a 1-row view as C)
+        col = np.ascontiguousarray
+        return (dI[:, 0].copy(), col(dP[:, 0:3]), col(dP[:, 3:6]), col(dP[:, 6]), col(dP[:, 7]), first,
                 self._dsi[cap * DASH_I:cap * DASH_I + e].copy(), self._dsf[cap * DASH_F:cap * DASH_F + e].copy())
 
     def book_dashpots(self, dissipated, work_on_nodes):

@@ -43,8 +43,15 @@ def create_mesh(comm, cells, x, cell_name):
     cells: (nc, k) int64 local node numbers, every node used by some cell (unused nodes can
     corrupt memory in 0.5.2); x: (nn, 3) coordinates [m]; cell_name: "triangle" or "interval".
     The geometry is embedded in 3D (gdim 3).
+
+    The coordinate element is made equispaced here because FFCx 0.5 sets that variant on the
+    mesh's element in place when it compiles a form: the mesh's UFL hash then changes, and the
+    signature of every later form on that mesh differs from the one a process that found its
+    forms in the cache computes, so each run compiled a few forms anew. Degree 1: the same
+    geometry either way.
     """
-    element = ufl.VectorElement("Lagrange", ufl.Cell(cell_name, geometric_dimension=3), 1)
+    cell = ufl.Cell(cell_name, geometric_dimension=3)
+    element = ufl.VectorElement(ufl.FiniteElement("Lagrange", cell, 1, variant="equispaced"))
     return dmesh.create_mesh(comm, np.asarray(cells, dtype=np.int64), np.asarray(x, dtype=np.float64),
                              ufl.Mesh(element))
 

@@ -217,7 +217,7 @@ class SubStepping:
         for j in range(self.n):
             if j:
                 self._force(u)
-            substep(u, w, self.r0, dr, self.n if j == 0 else 0.0, self._f, inv_m, self._m_own, h, alpha,
+            substep(u, w, self.r0, dr, float(self.n) if j == 0 else 0.0, self._f, inv_m, self._m_own, h, alpha,
                     j == 0 and not started, j == 0, self._dis)
             if j == 0 and started:
                 self._v_mid += w
