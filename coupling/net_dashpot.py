@@ -45,6 +45,23 @@ trapezoid (mean of the half-step velocities) the structure uses for its work, is
 net triangle set's normal-dashpot dissipation (energy.csv dissipated_contact_normal) and the
 work on the nodes, -dt sum_k F_k n_k . u_mid,k, to its work_on_nodes.
 
+Node stiffness. The elastic contact force on a node also stiffens with the node's position:
+its diagonal block H = d2U/dx_node2 (dem.contact_hessian) is dominated on fine nets under deep
+contacts by the terms' geometric part ~ F_e d / h^2 (d ~ the sphere radius), which grows as
+h^-2 on nodes of mass ~ h^2, so it sets a stable step ~ h^2 (128 x 128 sphere_on_net, E_DE =
+1e6: 8e6 N/m per node of 3.3 g, dt 3.5e-5 s against the net's 4.5e-5 s; it blew up at 0.8 x
+the net's step; benchmarks/contact_stiffness.py). Each node therefore gets, on top of the
+contact force of t_n, -BETA H (dx_n+1 - 2 dx_n + dx_n-1), dx the node's position
+relative to the rock's material point, i.e. an added inertia BETA dt^2 H towards the rock
+(Newmark's average acceleration for that part, BETA = 1/4): the node's update (m + BETA dt^2
+H) a = f is stable for any H, and the term vanishes while the node follows the rock, so it
+neither damps the contact nor drags a sliding one (a force on the relative velocity itself,
+backward Euler, was stable too but took 10 % off the rebound of an elastic sphere there).
+The rock takes the opposite force at the node (momentum to round-off); its work is booked
+with the dashpots' (it nets to ~0 over a contact: -1.4 J of 850 J in that case). Measured
+there (e = 1, mu = 0, 0.3 s): at the auto step (0.8 x the net's) against the same scheme
+without it at 5e-6 s: trajectory 0.03 %, peak contact force -0.12 %, rebound speed -0.04 %.
+
 Under MPI every rank solves the same small system: the nodes' v0, g and half-step velocities
 are gathered by one allreduce (each dof has one owner, the others add zero).
 """
@@ -66,29 +83,46 @@ class NetDashpots:
         self.comm = self.structure.state.comm
         self._loc_of = self.itf._loc_of                      # (n, 3) owned flat dofs, -1 elsewhere
         self._slot = np.full(len(self.itf.nodes), -1, np.int64)
+        self._pair_slot = np.full(0, -1, np.int64)     # (node, rock) -> pair (stiffness_system)
         self._impulses = None
         self._half = (0.0, 0.0)     # half the last step's work on the rocks, dissipation [J]
 
     def structure_step(self, dt):
-        """The structure t_n -> t_n+1 with the dashpots of t_n implicit (collective)."""
+        """The structure t_n -> t_n+1 with the dashpots and the contacts' node stiffness of t_n
+        implicit (collective)."""
         s = self.structure
         rock, P, n, c, fe, first, nodes, w = self.ts.dashpots()
-        if not len(rock):
+        k_nodes, k_rock, kH = self.ts.node_stiffness()
+        if not len(rock) and not len(k_nodes):
             s.step(dt)
             self._impulses, self._half = None, (0.0, 0.0)
             return
         s.internal_force()
-        uniq, inv = unique_nodes(nodes, self._slot)
+        uniq, inv = unique_nodes(np.concatenate((nodes, k_nodes)), self._slot)
         vp, v0, g = self._gather(s, dt, uniq)
         d = self.dem
-        F = np.empty(len(rock))
-        f = np.empty_like(v0)
         # the structure's first step is a half step (v_0 -> v_1/2): the nodes then take half
         # the impulse of a step, and so must the rocks
         h = dt if s.started else 0.5 * dt
-        work_nodes, work_rock = implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P,
-                                                  d.pos, d.vel, d.omega, d.force, d.mass, dt, h,
-                                                  F, f)
+        U, K, ne, nk = len(uniq), len(rock), len(nodes), len(k_nodes)
+        v0s, G = np.empty((U, 3)), np.empty((U, 3, 3))
+        pn, pr = np.empty(nk, np.int64), np.empty(nk, np.int64)
+        Hp, tg, vr = np.empty((nk, 3, 3)), np.empty((nk, 3)), np.empty((nk, 3))
+        if len(self._pair_slot) < U * len(d.mass):
+            self._pair_slot = np.full(U * len(d.mass), -1, np.int64)
+        M = stiffness_system(inv[ne:], k_rock, kH, self.ts.x[uniq], vp, v0, g, d.pos, d.vel,
+                             d.force, d.omega, d.mass, h, s.started, v0s, G, pn, pr, Hp, tg, vr,
+                             self._pair_slot)
+        F = np.empty(K)
+        f = np.zeros((U, 3))
+        work_nodes = work_rock = 0.0
+        if K:
+            work_nodes, work_rock = implicit_dashpots(first, inv[:ne], w, n, c, fe, vp, v0s, G,
+                                                      rock, P, d.pos, d.vel, d.omega, d.force,
+                                                      d.mass, dt, h, F, f)
+        fk, wn, wr = stiffness_forces(pn, Hp, tg, vr, M, v0s, G, f, vp, h, dt)
+        work_nodes += wn
+        work_rock += wr
         f_ext = s.state.f_ext
         dofs, rows = self._dofs, self._rows
         keep = f_ext[dofs]
@@ -97,7 +131,12 @@ class NetDashpots:
         f_ext[dofs] = keep                                 # bit for bit the DEM's force again
         dissipated = -(work_nodes + work_rock)
         self.ts.book_dashpots(dissipated, work_nodes)
-        self._impulses = (rock, P, (F * h)[:, None] * n)
+        if M:
+            self._impulses = (np.concatenate((rock, pr[:M])),
+                              np.concatenate((P, self.ts.x[uniq[pn[:M]]])),
+                              np.concatenate(((F * h)[:, None] * n, -h * fk)))
+        else:
+            self._impulses = (rock, P, (F * h)[:, None] * n)
         self._half = (0.5 * work_rock, 0.5 * dissipated)
 
     def energies_at_step_start(self, dem_e):
@@ -134,6 +173,187 @@ class NetDashpots:
         return pred[0], pred[1], pred[2]
 
 
+BETA = 0.25     # Newmark's average acceleration: the stiffness as an added inertia BETA dt^2 H
+
+
+@numba.njit(cache=True)
+def stiffness_system(inv, rock, H, x, vp, v0, g, pos, vel, force, omega, mass, h, started,
+                     v0s, G, pair_node, pair_rock, Hp, t, vr, slot):
+    """The contacts' node stiffness of the step as an added inertia (module docstring).
+
+    Entry k: node inv[k] (among the U nodes, at x (U, 3) [m]), rock rock[k], block H[k] (3, 3)
+    [N/m] (TriangleSet.node_stiffness). The blocks of one node and rock are summed, their
+    positive part kept (where Gershgorin's bound does not show them semi-definite) and taken
+    BETA times (Hp). The node gets f = -h Hp ((v - v_r) - (v_prev - v_r,prev)) on top of the contact
+    force of t_n: v, v_prev its velocities of t_n+1/2 and t_n-1/2, v_r the rock's at the node
+    (its change over the step taken as h F / m). Solved with the step: (I + h G Hp) v = v0 +
+    h G Hp t, t = v_prev + (v_r - v_r,prev), so the step's velocity without the dashpots and
+    its dv/df become v0s = A^-1 (v0 + h G Hp t) and G = A^-1 diag(g) (symmetrised). Nothing on
+    the structure's first (half) step. Out: v0s (U, 3), G (U, 3, 3), per pair its node, rock,
+    Hp, t and v_r; slot (U x n_rocks,) all -1 on entry and on return. Returns the pair count."""
+    U = v0.shape[0]
+    for u in range(U):
+        for a in range(3):
+            v0s[u, a] = v0[u, a]
+            for b in range(3):
+                G[u, a, b] = 0.0
+            G[u, a, a] = g[u, a]
+    if not started or inv.shape[0] == 0:
+        return 0
+    nr = mass.shape[0]
+    M = 0
+    for k in range(inv.shape[0]):
+        key = inv[k] * nr + rock[k]
+        p = slot[key]
+        if p < 0:
+            p = M
+            slot[key] = p
+            pair_node[p] = inv[k]
+            pair_rock[p] = rock[k]
+            Hp[p, :, :] = 0.0
+            M += 1
+        for a in range(3):
+            for b in range(3):
+                Hp[p, a, b] += H[k, a, b]
+    Hs = np.zeros((U, 3, 3))
+    rhs = np.zeros((U, 3))
+    for p in range(M):
+        u = pair_node[p]
+        i = pair_rock[p]
+        slot[u * nr + i] = -1
+        low = 0.0                         # Gershgorin: the least eigenvalue is >= low
+        for a in range(3):
+            ga = Hp[p, a, a]
+            for b in range(3):
+                if b != a:
+                    ga -= abs(Hp[p, a, b])
+            low = min(low, ga)
+        if low < 0.0:
+            _positive_part3(Hp[p])
+        for a in range(3):
+            for b in range(3):
+                Hp[p, a, b] *= BETA
+        rx = x[u, 0] - pos[i, 0]
+        ry = x[u, 1] - pos[i, 1]
+        rz = x[u, 2] - pos[i, 2]
+        c = 0.5 * h / mass[i]
+        vr[p, 0] = vel[i, 0] + c * force[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry
+        vr[p, 1] = vel[i, 1] + c * force[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz
+        vr[p, 2] = vel[i, 2] + c * force[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx
+        for a in range(3):
+            # the relative displacement's second difference: (v - v_r) - (v_prev - v_r,prev)
+            t[p, a] = vp[u, a] + 2.0 * c * force[i, a]
+        for a in range(3):
+            for b in range(3):
+                Hs[u, a, b] += Hp[p, a, b]
+                rhs[u, a] += Hp[p, a, b] * t[p, b]
+    A = np.empty((3, 3))
+    B = np.empty((3, 4))
+    for u in range(U):
+        if Hs[u, 0, 0] == 0.0 and Hs[u, 1, 1] == 0.0 and Hs[u, 2, 2] == 0.0:
+            continue
+        for a in range(3):
+            for b in range(3):
+                A[a, b] = (1.0 if a == b else 0.0) + h * g[u, a] * Hs[u, a, b]
+            B[a, 0] = v0[u, a] + h * g[u, a] * rhs[u, a]
+        _inverse3(A, B, G[u], v0s[u], g[u])
+    return M
+
+
+@numba.njit(cache=True)
+def _positive_part3(S):
+    """S (3, 3) symmetric := its positive semi-definite part (negative eigenvalues set to 0),
+    by cyclic Jacobi rotations to round-off."""
+    V = np.eye(3)
+    D = S.copy()
+    for _ in range(50):
+        off = abs(D[0, 1]) + abs(D[0, 2]) + abs(D[1, 2])
+        if off <= 1e-15 * (abs(D[0, 0]) + abs(D[1, 1]) + abs(D[2, 2])):
+            break
+        for p, q in ((0, 1), (0, 2), (1, 2)):
+            if D[p, q] == 0.0:
+                continue
+            th = 0.5 * (D[q, q] - D[p, p]) / D[p, q]
+            t = (1.0 if th >= 0.0 else -1.0) / (abs(th) + math.sqrt(th * th + 1.0))
+            c = 1.0 / math.sqrt(t * t + 1.0)
+            sn = t * c
+            for k in range(3):               # D := J^T D J, V := V J
+                dkp = D[k, p]
+                dkq = D[k, q]
+                D[k, p] = c * dkp - sn * dkq
+                D[k, q] = sn * dkp + c * dkq
+            for k in range(3):
+                dpk = D[p, k]
+                dqk = D[q, k]
+                D[p, k] = c * dpk - sn * dqk
+                D[q, k] = sn * dpk + c * dqk
+            for k in range(3):
+                vkp = V[k, p]
+                vkq = V[k, q]
+                V[k, p] = c * vkp - sn * vkq
+                V[k, q] = sn * vkp + c * vkq
+    for a in range(3):
+        for b in range(3):
+            s = 0.0
+            for k in range(3):
+                if D[k, k] > 0.0:
+                    s += V[a, k] * D[k, k] * V[b, k]
+            S[a, b] = s
+
+
+@numba.njit(cache=True)
+def _inverse3(A, B, Gu, vu, gu):
+    """vu := A^-1 B[:, 0], Gu := sym(A^-1 diag(gu)) for a 3 x 3 A (cofactors)."""
+    c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
+    c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
+    c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
+    det = A[0, 0] * c00 + A[0, 1] * c01 + A[0, 2] * c02
+    inv = np.empty((3, 3))
+    inv[0, 0] = c00 / det
+    inv[1, 0] = c01 / det
+    inv[2, 0] = c02 / det
+    inv[0, 1] = (A[0, 2] * A[2, 1] - A[0, 1] * A[2, 2]) / det
+    inv[1, 1] = (A[0, 0] * A[2, 2] - A[0, 2] * A[2, 0]) / det
+    inv[2, 1] = (A[0, 1] * A[2, 0] - A[0, 0] * A[2, 1]) / det
+    inv[0, 2] = (A[0, 1] * A[1, 2] - A[0, 2] * A[1, 1]) / det
+    inv[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
+    inv[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
+    for a in range(3):
+        vu[a] = inv[a, 0] * B[0, 0] + inv[a, 1] * B[1, 0] + inv[a, 2] * B[2, 0]
+    for a in range(3):
+        for b in range(3):
+            Gu[a, b] = 0.5 * (inv[a, b] * gu[b] + inv[b, a] * gu[a])
+
+
+@numba.njit(cache=True)
+def stiffness_forces(pair_node, Hp, t, vr, M, v0s, G, f, vp, h, dt):
+    """The added inertia's forces with the dashpots' f (U, 3) [N] on the nodes: the nodes'
+    velocities v = v0s + G f, then per pair F = -h Hp (v - t), added to f. Returns (F (M, 3),
+    work on the nodes (trapezoid velocity) [J], work on the rocks [J])."""
+    U = v0s.shape[0]
+    v = np.empty((U, 3))
+    for u in range(U):
+        for a in range(3):
+            v[u, a] = v0s[u, a] + G[u, a, 0] * f[u, 0] + G[u, a, 1] * f[u, 1] + G[u, a, 2] * f[u, 2]
+    F = np.zeros((M, 3))
+    wn = 0.0
+    wr = 0.0
+    for p in range(M):
+        u = pair_node[p]
+        for a in range(3):
+            s = 0.0
+            for b in range(3):
+                s += Hp[p, a, b] * (v[u, b] - t[p, b])
+            F[p, a] = -h * s
+        for a in range(3):
+            wn += dt * F[p, a] * 0.5 * (vp[u, a] + v[u, a])
+            wr -= h * F[p, a] * vr[p, a]
+    for p in range(M):
+        for a in range(3):
+            f[pair_node[p], a] += F[p, a]
+    return F, wn, wr
+
+
 @numba.njit(cache=True)
 def unique_nodes(nodes, slot):
     """(the distinct node ids of `nodes` in first-seen order, each entry's index among them);
@@ -154,12 +374,13 @@ def unique_nodes(nodes, slot):
 
 
 @numba.njit(cache=True)
-def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P, pos, vel, omega, force, mass,
+def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, G, rock, P, pos, vel, omega, force, mass,
                       dt, h, F, f):
     """The step's dashpot forces (module docstring). Dashpot k: node entries first[k]:first[k+1]
     (inv: the entry's node among the U nodes, w its weight), normal n[k], coefficient c[k]
-    [N s/m], clip fe[k] [N], rock rock[k] at P[k]; vp, v0, g (U, 3): the nodes' velocity before
-    the step, the step's velocity without the dashpots and dv/df [m/(N s)]; pos, vel, omega,
+    [N s/m], clip fe[k] [N], rock rock[k] at P[k]; vp, v0 (U, 3), G (U, 3, 3): the nodes'
+    velocity before the step, the step's velocity without the dashpots and dv/df [m/(N s)]
+    (diagonal but for the nodes with contact stiffness, `stiffness_system`); pos, vel, omega,
     force, mass: the rocks at t_n; h [s]: how long the rocks take F (dt, or dt / 2 on the
     structure's first step, as the nodes do). Out: F (K,) [N, on the rock along n], f (U, 3)
     [N, on the nodes]. Returns (work on the nodes, work on the rocks) [J] over the step."""
@@ -186,7 +407,7 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P, pos, vel, ome
             if W[k, u] != 0.0:
                 s += W[k, u] * (n[k, 0] * v0[u, 0] + n[k, 1] * v0[u, 1] + n[k, 2] * v0[u, 2])
         r0[k] = s - vr[k]
-    # A = C^-1 + B: B_kl = sum_u W_ku W_lu n_k . diag(g_u) n_l (the nodes at the half step)
+    # A = C^-1 + B: B_kl = sum_u W_ku W_lu n_k . G_u n_l (the nodes at the half step)
     # + n_k . n_l dt / (2 m) for dashpots on the same rock (its centre at the half step)
     A = np.zeros((K, K))
     for k in range(K):
@@ -195,8 +416,7 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P, pos, vel, ome
             b = 0.0
             for u in range(U):
                 if W[k, u] != 0.0 and W[l, u] != 0.0:
-                    b += W[k, u] * W[l, u] * (n[k, 0] * g[u, 0] * n[l, 0] + n[k, 1] * g[u, 1] * n[l, 1]
-                                              + n[k, 2] * g[u, 2] * n[l, 2])
+                    b += W[k, u] * W[l, u] * _quad(n[k], G[u], n[l])
             if rock[k] == rock[l]:
                 b += 0.5 * h / mass[rock[k]] * (n[k, 0] * n[l, 0] + n[k, 1] * n[l, 1] + n[k, 2] * n[l, 2])
             A[k, l] += b
@@ -222,8 +442,20 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, g, rock, P, pos, vel, ome
     for u in range(U):
         for a in range(3):
             # the trapezoid velocity of the step, as the structure's work sums take it
-            work_n += dt * f[u, a] * 0.5 * (vp[u, a] + v0[u, a] + g[u, a] * f[u, a])
+            gf = G[u, a, 0] * f[u, 0] + G[u, a, 1] * f[u, 1] + G[u, a, 2] * f[u, 2]
+            work_n += dt * f[u, a] * 0.5 * (vp[u, a] + v0[u, a] + gf)
     return work_n, work_r
+
+
+@numba.njit(cache=True)
+def _quad(a, G, b):
+    """a . G b (in the operation order of the diagonal case when G is diagonal)."""
+    s = 0.0
+    for p in range(3):
+        for q in range(3):
+            if G[p, q] != 0.0:
+                s += a[p] * G[p, q] * b[q]
+    return s
 
 
 @numba.njit(cache=True)

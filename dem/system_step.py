@@ -23,7 +23,7 @@ from .compat import compiled_entry
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
-from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_DASHPOTS, I_EXPORT,
+from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_DASHPOTS, I_EXPORT, I_STIFFNESS,
                            I_HAS_PAIRS, I_MOVING, I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS,
                            I_TOUCHED)
 from .walls import plane_contacts
@@ -91,7 +91,7 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
         p = sti[I_PARITY]
         q = 1 - p
         iscr, nscr, tstamp, fentry = scratch_views(iw, X.shape[0], tc.shape[0])
-        nc, nt, r, overflow, nneg, net, nd = triangle_contacts(
+        nc, nt, r, overflow, nneg, net, nd, nks = triangle_contacts(
             dt, X, V, tc, pairs[:ns + 1], pairs[2 * ns + 1:], sph_x, sph_r,
             sph_rock, pos, vel, omega, mass, par, force, torque, nodal[0], touch[p],
             sti[I_TOUCHED], hoff[p], hkey[p], hf[p, :, 0:3], hf[p, :, 3:7], hoff[q], hkey[q],
@@ -105,6 +105,7 @@ def dem_step(dt, drift, kick_after, first, rb, quat, rotm, mass, gravity, sb, sp
         sti[I_SADDLES] = nneg
         sti[I_CONTACTS] = net
         sti[I_DASHPOTS] = nd
+        sti[I_STIFFNESS] = nks
         if r > rate[0]:
             rate[0] = r
     if kick_after and mass.shape[0] == 1:

@@ -82,6 +82,7 @@ import numpy as np
 
 from .contact_laws.hertz_mindlin import (damped_normal, elastic_energy, elastic_force,
                                          has_dashpot, patch_dashpot, tangential_force)
+from .contact_hessian import add_node_block, distance_hessian
 from .rigid_body import add_force_at, point_velocity
 from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
@@ -260,12 +261,14 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     dexp: export the normal dashpots instead of applying them (the coupling solves them
     implicitly in the net's node velocities, coupling.net_dashpot): every dashpot is written
     to dsf / dsi (dashpot_views) and gives no force here and books no dissipation; its
-    explicit estimate still sets the Coulomb limits.
+    explicit estimate still sets the Coulomb limits. With dexp every term's node stiffness
+    blocks (dem.contact_hessian) are written too (stiffness_views), for the coupling's
+    added inertia.
     Returns (n_terms, n_touched_new, max approach speed of new positive contacts (m/s),
-    overflow, n_saddles, n_net, n_dashpots): n_terms counts all non-zero terms, n_saddles
-    the negative ones, n_net the sum of the coefficients (the number of separate contact
-    patches: one per sphere on a flat, convex or gently folded surface), n_dashpots the
-    exported dashpots (0 without dexp).
+    overflow, n_saddles, n_net, n_dashpots, n_blocks): n_terms counts all non-zero terms,
+    n_saddles the negative ones, n_net the sum of the coefficients (the number of separate
+    contact patches: one per sphere on a flat, convex or gently folded surface), n_dashpots
+    and n_blocks the exported dashpots and node stiffness blocks (0 without dexp).
     """
     for q in range(n_touched):
         i = touched[q]
@@ -300,6 +303,9 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     dP, dW, dI, dN = dashpot_views(dsf, dsi)
     nd = 0              # exported dashpots
     ne = 0              # their node entries
+    ks, ki = stiffness_views(dsf, dsi)
+    nks = 0             # exported node stiffness blocks (-1: the buffer ran out)
+    Dh = np.empty((3, 3))
     for s in range(ns):
         r = sph_r[s]
         r2 = r * r
@@ -513,6 +519,14 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             fscr[y, 19] = Vz
             fe = elastic_force(r - gd[y], r, pr)
             fscr[y, 20] = fe
+            if dexp and nks >= 0:
+                # the law's normal stiffness dF_e/d delta by a central difference (here, not
+                # in a helper: a law's kernel copy rebinds elastic_force in this code only)
+                dl = r - gd[y]
+                kn = (elastic_force(dl * (1.0 + 1e-4), r, pr)
+                      - elastic_force(dl * (1.0 - 1e-4), r, pr)) / (2e-4 * dl)
+                nks = _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, ck[x, 0], c, gn[y], gd[y], fe,
+                                        kn, ir, Dh)
             cf = c * fe
             Ex += cf * gn[y, 0]
             Ey += cf * gn[y, 1]
@@ -666,28 +680,80 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                     overflow = True
         nh_off[s + 1] = nc
     acc[2] = e_el
-    return nc, nt, max_rate, overflow, nneg, net, nd
+    if nks < 0:
+        overflow = True
+        nks = 0
+    return nc, nt, max_rate, overflow, nneg, net, nd, nks
 
 
 # the exported dashpots (triangle_contacts with dexp): float rows dsf = [P (3), n (3), c, F_e]
 # per dashpot then one weight per node entry; int rows dsi = [rock, first entry, end entry]
-# per dashpot then one node id per entry. Capacity: cap dashpots and 3 cap entries.
+# per dashpot then one node id per entry. Capacity: cap dashpots and 3 cap entries. Then the
+# exported node stiffness blocks, one per (term, node): floats [Hxx, Hyy, Hzz, Hxy, Hxz, Hyz]
+# (N/m), ints [node, rock]; 3 cap of them.
 DASH_F = 8
 DASH_I = 3
+STIFF_F = 6
+STIFF_I = 2
 
 
 def new_dashpot_buffers(cap):
-    """(dsf, dsi) for at most cap dashpots."""
-    return np.zeros(cap * (DASH_F + 3)), np.zeros(cap * (DASH_I + 3), np.int64)
+    """(dsf, dsi) for at most cap dashpots and 3 cap node stiffness blocks."""
+    return (np.zeros(cap * (DASH_F + 3 + 3 * STIFF_F)),
+            np.zeros(cap * (DASH_I + 3 + 3 * STIFF_I), np.int64))
+
+
+@numba.njit(cache=True)
+def buffer_cap(dsi):
+    """The dashpot capacity cap of an export buffer pair."""
+    return dsi.shape[0] // (DASH_I + 3 + 3 * STIFF_I)
 
 
 @numba.njit(cache=True)
 def dashpot_views(dsf, dsi):
     """(P_n_c_F (cap, 8), weights (3 cap,), rock_first_end (cap, 3), nodes (3 cap,))."""
-    cap = dsi.shape[0] // (DASH_I + 3)
+    cap = buffer_cap(dsi)
     a = cap * DASH_F
     b = cap * DASH_I
-    return dsf[:a].reshape((cap, DASH_F)), dsf[a:], dsi[:b].reshape((cap, DASH_I)), dsi[b:]
+    return (dsf[:a].reshape((cap, DASH_F)), dsf[a:a + 3 * cap], dsi[:b].reshape((cap, DASH_I)),
+            dsi[b:b + 3 * cap])
+
+
+@numba.njit(cache=True)
+def stiffness_views(dsf, dsi):
+    """(blocks (3 cap, 6) N/m, node_rock (3 cap, 2)) of the exported node stiffness."""
+    cap = buffer_cap(dsi)
+    a = cap * (DASH_F + 3)
+    b = cap * (DASH_I + 3)
+    return (dsf[a:a + 3 * cap * STIFF_F].reshape((3 * cap, STIFF_F)),
+            dsi[b:b + 3 * cap * STIFF_I].reshape((3 * cap, STIFF_I)))
+
+
+@numba.njit(cache=True)
+def _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, kind, coef, n, d, fe, kn, ir, D):
+    """Append coef (kn w^2 n n^T - fe d2d/dx_j2) for each node j of feature x
+    (dem.contact_hessian); returns the new count, or -1 when ks is full."""
+    k = 3 if kind == FACE else (2 if kind == EDGE else 1)
+    for j in range(k):
+        node = cnd[x, j]
+        w = cw[x, j]
+        if node < 0 or w == 0.0:
+            continue
+        if nks == ks.shape[0]:
+            return -1
+        distance_hessian(X, cnd[x], k, j, n, d, w, D)
+        H = np.zeros((3, 3))
+        add_node_block(H, coef, kn, fe, w, n, D)
+        ks[nks, 0] = H[0, 0]
+        ks[nks, 1] = H[1, 1]
+        ks[nks, 2] = H[2, 2]
+        ks[nks, 3] = H[0, 1]
+        ks[nks, 4] = H[0, 2]
+        ks[nks, 5] = H[1, 2]
+        ki[nks, 0] = node
+        ki[nks, 1] = ir
+        nks += 1
+    return nks
 
 
 @numba.njit(cache=True)

@@ -13,7 +13,8 @@ import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
 from .contact_material import ContactMaterial
-from .triangle_contact import (DASH_F, DASH_I, MAXC, cell_coefficients, new_dashpot_buffers,
+from .triangle_contact import (DASH_F, DASH_I, MAXC, STIFF_F, STIFF_I, buffer_cap, cell_coefficients,
+                               new_dashpot_buffers,
                                new_scratch)
 
 # the set's integer state sti (int64) and float state stf (float64), shared with the compiled
@@ -29,7 +30,8 @@ I_SADDLES = 7       # last step: negative (saddle) terms
 I_REBUILDS = 8      # pair-list builds so far
 I_EXPORT = 9        # 1: the normal dashpots are exported, not applied (export_dashpots)
 I_DASHPOTS = 10     # last step: exported dashpots
-N_STI = 11
+I_STIFFNESS = 11    # last step: exported node stiffness blocks
+N_STI = 12
 F_ACC = 0           # stf[0:4]: normal-dashpot and friction dissipation, elastic energy, work
 F_SKIN = 4          # the skin the pair list was built with (m)
 F_BOUND = 5         # summed max_move hints since the build (m; inf: no bound)
@@ -249,10 +251,12 @@ class TriangleSet:
             f2 = np.zeros((2, cap, 7))
             f2[:, :self._hf.shape[1]] = self._hf
             self._hkey, self._hf = k2, f2
-        if self._dsi.shape[0] < cap * (DASH_I + 3):
-            # exported dashpots: at most one per term (their contents are rewritten every step)
+        if buffer_cap(self._dsi) < cap:
+            # exported dashpots: at most one per term, node stiffness blocks at most 3 per
+            # term (their contents are rewritten every step)
             self._dsf, self._dsi = new_dashpot_buffers(cap)
             self._sti[I_DASHPOTS] = 0
+            self._sti[I_STIFFNESS] = 0
         if self._touch.shape[1] < 3 * cap:
             t2 = np.zeros((2, 3 * cap), np.int64)
             t2[:, :self._touch.shape[1]] = self._touch
@@ -311,7 +315,7 @@ class TriangleSet:
         k = int(self._sti[I_DASHPOTS])
         if not k:
             return _NO_DASHPOTS
-        cap = self._dsi.shape[0] // (DASH_I + 3)
+        cap = buffer_cap(self._dsi)
         dP = self._dsf[:cap * DASH_F].reshape(cap, DASH_F)[:k].copy()
         dI = self._dsi[:cap * DASH_I].reshape(cap, DASH_I)[:k]
         e = int(dI[k - 1, 2])
@@ -322,6 +326,24 @@ class TriangleSet:
         col = np.ascontiguousarray
         return (dI[:, 0].copy(), col(dP[:, 0:3]), col(dP[:, 3:6]), col(dP[:, 6]), col(dP[:, 7]), first,
                 self._dsi[cap * DASH_I:cap * DASH_I + e].copy(), self._dsf[cap * DASH_F:cap * DASH_F + e].copy())
+
+    def node_stiffness(self):
+        """The contacts' node stiffness blocks of the last step (with export_dashpots), copies:
+        (nodes (k,), rocks (k,), H (k, 3, 3) N/m), one per contact term and node of its
+        feature (a node repeats): H is the term's d2U/dx_node2 (dem.contact_hessian), so the
+        node's contact force changes by about -H dx when the node moves by dx, the rock held."""
+        k = int(self._sti[I_STIFFNESS])
+        cap = buffer_cap(self._dsi)
+        a = cap * (DASH_F + 3)
+        b = cap * (DASH_I + 3)
+        ks = self._dsf[a:a + k * STIFF_F].reshape(k, STIFF_F)
+        ki = self._dsi[b:b + k * STIFF_I].reshape(k, STIFF_I)
+        H = np.empty((k, 3, 3))
+        H[:, 0, 0], H[:, 1, 1], H[:, 2, 2] = ks[:, 0], ks[:, 1], ks[:, 2]
+        H[:, 0, 1] = H[:, 1, 0] = ks[:, 3]
+        H[:, 0, 2] = H[:, 2, 0] = ks[:, 4]
+        H[:, 1, 2] = H[:, 2, 1] = ks[:, 5]
+        return ki[:, 0].copy(), ki[:, 1].copy(), H
 
     def book_dashpots(self, dissipated, work_on_nodes):
         """Add the exported dashpots' dissipation and their work on the nodes [J]."""

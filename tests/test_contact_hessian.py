@@ -93,3 +93,55 @@ def test_node_block_is_the_hessian_of_the_hertz_term():
                             return coef * phi(r - _distance(C, Y)[0])
                         F[a, b] = (U(1, 1) - U(1, -1) - U(-1, 1) + U(-1, -1)) / (4 * eps * eps)
                 assert np.abs(H - F).max() <= 1e-4 * np.abs(F).max(), (k, j, coef)
+
+
+def _net_case(bowl):
+    """A 0.3 m sphere pressed 3 cm into a 0.05 m grid (flat, or a bowl of radius 0.4 m around
+    it, which gives saddle terms); the DEM with its node stiffness exported."""
+    from dem.cluster import Cluster
+    from dem.hertz_mindlin import ContactMaterial
+    from dem.system import DemSystem
+    from tests.test_dem_triangles import grid_mesh
+    y = (lambda X, Z: (X ** 2 + Z ** 2) / (2 * 0.4)) if bowl else None
+    nodes, tris = grid_mesh(n=6, h=0.05, y=y)
+    s = DemSystem(gravity=(0, 0, 0))
+    s.add_rock(Cluster.sphere(0.3, density=2500.0), ContactMaterial(1e6, 0.25, friction=0.4, restitution=0.6),
+               position=(0.011, 0.3 - 0.03, 0.007))
+    s.add_triangle_set(nodes, tris, ContactMaterial(1e7, 0.25))
+    ts = s.triangle_sets[0]
+    ts.export_dashpots = True
+    return s, ts
+
+
+def _forces(s, ts, x):
+    ts.x[:] = x
+    ts.set_nodes(ts.x, ts.v)
+    s._forces_valid = False
+    s.initial_forces()
+    return ts.node_force.copy()
+
+
+@pytest.mark.parametrize("bowl", [False, True])
+def test_exported_node_stiffness_is_the_node_force_derivative(bowl):
+    """TriangleSet.node_stiffness summed per node = -d(node force)/d(node position) (central
+    differences of the whole contact pass), on a flat grid and in a bowl (saddle terms)."""
+    s, ts = _net_case(bowl)
+    x0 = ts.x.copy()
+    _forces(s, ts, x0)
+    nodes, rocks, H = ts.node_stiffness()
+    assert len(nodes) and (rocks == 0).all()
+    Hn = np.zeros((len(x0), 3, 3))
+    np.add.at(Hn, nodes, H)
+    eps = 1e-7
+    worst, scale = 0.0, 0.0
+    for i in np.unique(nodes):
+        F = np.zeros((3, 3))
+        for a in range(3):
+            xp, xm = x0.copy(), x0.copy()
+            xp[i, a] += eps
+            xm[i, a] -= eps
+            F[:, a] = -(_forces(s, ts, xp)[i] - _forces(s, ts, xm)[i]) / (2 * eps)
+        worst = max(worst, np.abs(Hn[i] - 0.5 * (F + F.T)).max())
+        scale = max(scale, np.abs(F).max())
+    assert scale > 1e4                   # a stiff contact (N/m)
+    assert worst <= 1e-4 * scale, (worst, scale)

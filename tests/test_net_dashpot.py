@@ -37,6 +37,25 @@ def test_clipped_solve_meets_the_kkt_conditions():
     assert active > 50                      # the clip was exercised
 
 
+def test_positive_part_of_a_3x3_block_matches_the_eigendecomposition():
+    """The added inertia's blocks (coupling.net_dashpot._positive_part3, Jacobi rotations):
+    the negative eigenvalues set to zero, as numpy's eigh gives it, to 1e-13 of the largest
+    entry, over magnitudes 1e-3-1e7 N/m; a semi-definite block is kept."""
+    from coupling.net_dashpot import _positive_part3
+    rng = np.random.default_rng(5)
+    for _ in range(500):
+        M = rng.normal(size=(3, 3)) * 10 ** rng.uniform(-3, 7)
+        S = 0.5 * (M + M.T)
+        lam, Q = np.linalg.eigh(S)
+        X = S.copy()
+        _positive_part3(X)
+        assert np.abs(X - (Q * np.maximum(lam, 0.0)) @ Q.T).max() <= 1e-13 * np.abs(S).max()
+    S = M @ M.T
+    X = S.copy()
+    _positive_part3(X)
+    assert np.abs(X - S).max() <= 1e-13 * np.abs(S).max()
+
+
 def _sim(tmp_path, name, extra):
     sc = load_scene(SCENE, QUIET + list(extra))
     return Simulation(sc, out=str(tmp_path / name))
@@ -160,3 +179,20 @@ def test_net_dashpot_key_refused_where_it_does_not_apply(tmp_path):
     sc = load_scene(str(p), QUIET + ["coupling.net_dashpot=explicit"])
     with pytest.raises(SceneError, match=r"coupling\.net_dashpot: \"explicit\" does not apply: the scene has no rocks"):
         Simulation(sc, out=str(tmp_path / "b"))
+
+
+def test_deep_soft_contact_on_light_nodes_is_stable_at_the_auto_step(tmp_path):
+    """A thin (0.3 mm) 48 x 48 net under the elastic, frictionless sphere: the contact's node
+    stiffness (its geometric part ~ F d / h^2 on 4 g nodes) exceeds what the net's own step
+    allows (without its added inertia the run stops at t = 0.26 s, balance +12.7 %). With it
+    the run at the auto step (dt / dt_net 0.8) keeps the energy balance within 1e-3 and gives
+    the run at a quarter of the step's trajectory within 0.5 % and peak force within 2 %
+    (measured 0.06 %, 0.75 %); the rebound speed, 1.05 m/s (the thin net keeps the rest),
+    within 5 % (measured 2.7 %: the auto step's own error; 0.03 % at half of it)."""
+    extra = ["dem.friction=0.0", "membrane.0.thickness=3e-4"]
+    a = _impact(tmp_path, "a", 48, 1.0, 1e6, "implicit", extra)
+    b = _impact(tmp_path, "b", 48, 1.0, 1e6, "implicit", extra + [f"time.dt={a['dt'] / 4!r}"])
+    assert a["bal"] <= 1e-3 and b["bal"] <= 1e-3
+    assert a["v"] > 0.5                    # it rebounds
+    traj, F, v = _agree(a, b)
+    assert traj <= 0.005 and abs(F) <= 0.02 and abs(v) <= 0.05, (traj, F, v)
