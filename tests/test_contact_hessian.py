@@ -38,6 +38,20 @@ def _case(k, rng):
     return X, w, P + d * n, n, d
 
 
+def _second_differences(fun, X, j, eps):
+    """d2 fun / dx_j2 (3, 3) by central differences of fun(Y) over the node positions Y."""
+    F = np.zeros((3, 3))
+    for a in range(3):
+        for b in range(3):
+            def f(sa, sb):
+                Y = X.copy()
+                Y[j, a] += sa * eps
+                Y[j, b] += sb * eps
+                return fun(Y)
+            F[a, b] = (f(1, 1) - f(1, -1) - f(-1, 1) + f(-1, -1)) / (4 * eps * eps)
+    return F
+
+
 @pytest.mark.parametrize("k", [1, 2, 3])
 def test_distance_hessian_matches_central_differences(k):
     rng = np.random.default_rng(7 + k)
@@ -48,15 +62,7 @@ def test_distance_hessian_matches_central_differences(k):
         for j in range(k):
             D = np.zeros((3, 3))
             distance_hessian(X, nodes, k, j, n, d, w[j], D)
-            F = np.zeros((3, 3))
-            for a in range(3):
-                for b in range(3):
-                    def f(sa, sb):
-                        Y = X.copy()
-                        Y[j, a] += sa * eps
-                        Y[j, b] += sb * eps
-                        return _distance(C, Y)[0]
-                    F[a, b] = (f(1, 1) - f(1, -1) - f(-1, 1) + f(-1, -1)) / (4 * eps * eps)
+            F = _second_differences(lambda Y: _distance(C, Y)[0], X, j, eps)
             assert np.abs(D - F).max() <= 1e-5 * (1.0 + np.abs(F).max()), (k, j, D, F)
 
 
@@ -83,15 +89,7 @@ def test_node_block_is_the_hessian_of_the_hertz_term():
                 distance_hessian(X, nodes, k, j, n, d, w[j], D)
                 H = np.zeros((3, 3))
                 add_node_block(H, coef, kn, fe, w[j], n, D)
-                F = np.zeros((3, 3))
-                for a in range(3):
-                    for b in range(3):
-                        def U(sa, sb):
-                            Y = X.copy()
-                            Y[j, a] += sa * eps
-                            Y[j, b] += sb * eps
-                            return coef * phi(r - _distance(C, Y)[0])
-                        F[a, b] = (U(1, 1) - U(1, -1) - U(-1, 1) + U(-1, -1)) / (4 * eps * eps)
+                F = _second_differences(lambda Y: coef * phi(r - _distance(C, Y)[0]), X, j, eps)
                 assert np.abs(H - F).max() <= 1e-4 * np.abs(F).max(), (k, j, coef)
 
 
