@@ -306,6 +306,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     ks, ki = stiffness_views(dsf, dsi)
     nks = 0             # exported node stiffness blocks (-1: the buffer ran out)
     Dh = np.empty((3, 3))
+    Hh = np.empty((3, 3))
     for s in range(ns):
         r = sph_r[s]
         r2 = r * r
@@ -526,7 +527,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                 kn = (elastic_force(dl * (1.0 + 1e-4), r, pr)
                       - elastic_force(dl * (1.0 - 1e-4), r, pr)) / (2e-4 * dl)
                 nks = _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, ck[x, 0], c, gn[y], gd[y], fe,
-                                        kn, ir, Dh)
+                                        kn, ir, Dh, Hh)
             cf = c * fe
             Ex += cf * gn[y, 0]
             Ey += cf * gn[y, 1]
@@ -730,9 +731,10 @@ def stiffness_views(dsf, dsi):
 
 
 @numba.njit(cache=True)
-def _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, kind, coef, n, d, fe, kn, ir, D):
+def _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, kind, coef, n, d, fe, kn, ir, D, H):
     """Append coef (kn w^2 n n^T - fe d2d/dx_j2) for each node j of feature x
-    (dem.contact_hessian); returns the new count, or -1 when ks is full."""
+    (dem.contact_hessian; D, H (3, 3) scratch); returns the new count, or -1 when ks is
+    full."""
     k = 3 if kind == FACE else (2 if kind == EDGE else 1)
     for j in range(k):
         node = cnd[x, j]
@@ -742,7 +744,7 @@ def _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, kind, coef, n, d, fe, kn, ir, 
         if nks == ks.shape[0]:
             return -1
         distance_hessian(X, cnd[x], k, j, n, d, w, D)
-        H = np.zeros((3, 3))
+        H[:, :] = 0.0
         add_node_block(H, coef, kn, fe, w, n, D)
         ks[nks, 0] = H[0, 0]
         ks[nks, 1] = H[1, 1]
