@@ -13,9 +13,8 @@ import numpy as np
 
 from .contact_search import build_sphere_triangle_pairs, node_triangle_adjacency
 from .contact_material import ContactMaterial
-from .triangle_contact import (DASH_F, DASH_I, MAXC, STIFF_F, STIFF_I, buffer_cap, cell_coefficients,
-                               new_dashpot_buffers,
-                               new_scratch)
+from .triangle_contact import (DASH_F, DASH_I, MAXC, STIFF_F, STIFF_I, buffer_cap,
+                               cell_coefficients, new_dashpot_buffers, new_scratch)
 
 # the set's integer state sti (int64) and float state stf (float64), shared with the compiled
 # step (dem.system_step): one small array each instead of a dozen scalar arguments
