@@ -177,30 +177,23 @@ BETA = 0.25     # Newmark's average acceleration: the stiffness as an added iner
 
 
 @numba.njit(cache=True)
-def stiffness_system(inv, rock, H, x, vp, v0, g, pos, vel, force, omega, mass, h, started,
-                     v0s, G, pair_node, pair_rock, Hp, t, vr, slot):
-    """The contacts' node stiffness of the step as an added inertia (module docstring).
+def _rock_velocity_at(pos, vel, force, omega, mass, i, P, h):
+    """Rock i's velocity at the point P [m/s]: its centre's at the half step (t_n + h / 2,
+    from the force of t_n) plus its spin's."""
+    rx = P[0] - pos[i, 0]
+    ry = P[1] - pos[i, 1]
+    rz = P[2] - pos[i, 2]
+    a = 0.5 * h / mass[i]
+    ux = vel[i, 0] + a * force[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry
+    uy = vel[i, 1] + a * force[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz
+    uz = vel[i, 2] + a * force[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx
+    return ux, uy, uz
 
-    Entry k: node inv[k] (among the U nodes, at x (U, 3) [m]), rock rock[k], block H[k] (3, 3)
-    [N/m] (TriangleSet.node_stiffness). The blocks of one node and rock are summed, their
-    positive part kept (where Gershgorin's bound does not show them semi-definite) and taken
-    BETA times (Hp). The node gets f = -h Hp ((v - v_r) - (v_prev - v_r,prev)) on top of the contact
-    force of t_n: v, v_prev its velocities of t_n+1/2 and t_n-1/2, v_r the rock's at the node
-    (its change over the step taken as h F / m). Solved with the step: (I + h G Hp) v = v0 +
-    h G Hp t, t = v_prev + (v_r - v_r,prev), so the step's velocity without the dashpots and
-    its dv/df become v0s = A^-1 (v0 + h G Hp t) and G = A^-1 diag(g) (symmetrised). Nothing on
-    the structure's first (half) step. Out: v0s (U, 3), G (U, 3, 3), per pair its node, rock,
-    Hp, t and v_r; slot (U x n_rocks,) all -1 on entry and on return. Returns the pair count."""
-    U = v0.shape[0]
-    for u in range(U):
-        for a in range(3):
-            v0s[u, a] = v0[u, a]
-            for b in range(3):
-                G[u, a, b] = 0.0
-            G[u, a, a] = g[u, a]
-    if not started or inv.shape[0] == 0:
-        return 0
-    nr = mass.shape[0]
+
+@numba.njit(cache=True)
+def _merge_blocks(inv, rock, H, nr, pair_node, pair_rock, Hp, slot):
+    """Sum the blocks H (k, 3, 3) of each (node inv[k], rock rock[k]) into Hp; returns the
+    pair count (slot: node x nr + rock -> pair, all -1 on entry, left set)."""
     M = 0
     for k in range(inv.shape[0]):
         key = inv[k] * nr + rock[k]
@@ -215,55 +208,78 @@ def stiffness_system(inv, rock, H, x, vp, v0, g, pos, vel, force, omega, mass, h
         for a in range(3):
             for b in range(3):
                 Hp[p, a, b] += H[k, a, b]
+    return M
+
+
+@numba.njit(cache=True)
+def stiffness_system(inv, rock, H, x, vp, v0, g, pos, vel, force, omega, mass, h, started,
+                     v0s, G, pair_node, pair_rock, Hp, t, vr, slot):
+    """The contacts' node stiffness of the step as an added inertia (module docstring).
+
+    Entry k: node inv[k] (among the U nodes, at x (U, 3) [m]), rock rock[k], block H[k] (3, 3)
+    [N/m] (TriangleSet.node_stiffness). The blocks of one node and rock are summed, their
+    positive part kept and taken BETA times (Hp). The node gets f = -h Hp ((v - v_r) -
+    (v_prev - v_r,prev)) on top of the contact force of t_n: v, v_prev its velocities of
+    t_n+1/2 and t_n-1/2, v_r the rock's at the node (its change over the step taken as
+    h F / m). Solved with the step: (I + h G Hp) v = v0 + h G Hp t, t = v_prev + (v_r -
+    v_r,prev), so the step's velocity without the dashpots and its dv/df become v0s = A^-1 (v0
+    + h G Hp t) and G = A^-1 diag(g) (symmetrised). Nothing on the structure's first (half)
+    step. Out: v0s (U, 3), G (U, 3, 3), per pair its node, rock, Hp, t and v_r; slot (U x
+    n_rocks,) all -1 on entry and on return. Returns the pair count."""
+    U = v0.shape[0]
+    for u in range(U):
+        for a in range(3):
+            v0s[u, a] = v0[u, a]
+            for b in range(3):
+                G[u, a, b] = 0.0
+            G[u, a, a] = g[u, a]
+    if not started or inv.shape[0] == 0:
+        return 0
+    nr = mass.shape[0]
+    M = _merge_blocks(inv, rock, H, nr, pair_node, pair_rock, Hp, slot)
     Hs = np.zeros((U, 3, 3))
     rhs = np.zeros((U, 3))
     for p in range(M):
         u = pair_node[p]
         i = pair_rock[p]
         slot[u * nr + i] = -1
-        low = 0.0                         # Gershgorin: the least eigenvalue is >= low
-        for a in range(3):
-            ga = Hp[p, a, a]
-            for b in range(3):
-                if b != a:
-                    ga -= abs(Hp[p, a, b])
-            low = min(low, ga)
-        if low < 0.0:
-            _positive_part3(Hp[p])
-        for a in range(3):
-            for b in range(3):
-                Hp[p, a, b] *= BETA
-        rx = x[u, 0] - pos[i, 0]
-        ry = x[u, 1] - pos[i, 1]
-        rz = x[u, 2] - pos[i, 2]
-        c = 0.5 * h / mass[i]
-        vr[p, 0] = vel[i, 0] + c * force[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry
-        vr[p, 1] = vel[i, 1] + c * force[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz
-        vr[p, 2] = vel[i, 2] + c * force[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx
+        _positive_part3(Hp[p])
+        Hp[p] *= BETA
+        vr[p, 0], vr[p, 1], vr[p, 2] = _rock_velocity_at(pos, vel, force, omega, mass, i, x[u], h)
         for a in range(3):
             # the relative displacement's second difference: (v - v_r) - (v_prev - v_r,prev)
-            t[p, a] = vp[u, a] + 2.0 * c * force[i, a]
+            t[p, a] = vp[u, a] + h / mass[i] * force[i, a]
         for a in range(3):
             for b in range(3):
                 Hs[u, a, b] += Hp[p, a, b]
                 rhs[u, a] += Hp[p, a, b] * t[p, b]
     A = np.empty((3, 3))
-    B = np.empty((3, 4))
+    b0 = np.empty(3)
     for u in range(U):
         if Hs[u, 0, 0] == 0.0 and Hs[u, 1, 1] == 0.0 and Hs[u, 2, 2] == 0.0:
             continue
         for a in range(3):
             for b in range(3):
                 A[a, b] = (1.0 if a == b else 0.0) + h * g[u, a] * Hs[u, a, b]
-            B[a, 0] = v0[u, a] + h * g[u, a] * rhs[u, a]
-        _inverse3(A, B, G[u], v0s[u], g[u])
+            b0[a] = v0[u, a] + h * g[u, a] * rhs[u, a]
+        _inverse3(A, b0, G[u], v0s[u], g[u])
     return M
 
 
 @numba.njit(cache=True)
 def _positive_part3(S):
     """S (3, 3) symmetric := its positive semi-definite part (negative eigenvalues set to 0),
-    by cyclic Jacobi rotations to round-off."""
+    by cyclic Jacobi rotations to round-off; unchanged where Gershgorin's bound shows it
+    semi-definite."""
+    low = 0.0
+    for a in range(3):
+        ga = S[a, a]
+        for b in range(3):
+            if b != a:
+                ga -= abs(S[a, b])
+        low = min(low, ga)
+    if low >= 0.0:
+        return
     V = np.eye(3)
     D = S.copy()
     for _ in range(50):
@@ -302,8 +318,8 @@ def _positive_part3(S):
 
 
 @numba.njit(cache=True)
-def _inverse3(A, B, Gu, vu, gu):
-    """vu := A^-1 B[:, 0], Gu := sym(A^-1 diag(gu)) for a 3 x 3 A (cofactors)."""
+def _inverse3(A, b, Gu, vu, gu):
+    """vu := A^-1 b, Gu := sym(A^-1 diag(gu)) for a 3 x 3 A (cofactors)."""
     c00 = A[1, 1] * A[2, 2] - A[1, 2] * A[2, 1]
     c01 = A[1, 2] * A[2, 0] - A[1, 0] * A[2, 2]
     c02 = A[1, 0] * A[2, 1] - A[1, 1] * A[2, 0]
@@ -319,7 +335,7 @@ def _inverse3(A, B, Gu, vu, gu):
     inv[1, 2] = (A[0, 2] * A[1, 0] - A[0, 0] * A[1, 2]) / det
     inv[2, 2] = (A[0, 0] * A[1, 1] - A[0, 1] * A[1, 0]) / det
     for a in range(3):
-        vu[a] = inv[a, 0] * B[0, 0] + inv[a, 1] * B[1, 0] + inv[a, 2] * B[2, 0]
+        vu[a] = inv[a, 0] * b[0] + inv[a, 1] * b[1] + inv[a, 2] * b[2]
     for a in range(3):
         for b in range(3):
             Gu[a, b] = 0.5 * (inv[a, b] * gu[b] + inv[b, a] * gu[a])
@@ -393,14 +409,7 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, G, rock, P, pos, vel, ome
     vr = np.empty(K)                     # n . the rock's velocity at P, t_n+1/2, no dashpots
     r0 = np.empty(K)                     # approach rate at v0
     for k in range(K):
-        i = rock[k]
-        rx = P[k, 0] - pos[i, 0]
-        ry = P[k, 1] - pos[i, 1]
-        rz = P[k, 2] - pos[i, 2]
-        a = 0.5 * h / mass[i]
-        ux = vel[i, 0] + a * force[i, 0] + omega[i, 1] * rz - omega[i, 2] * ry
-        uy = vel[i, 1] + a * force[i, 1] + omega[i, 2] * rx - omega[i, 0] * rz
-        uz = vel[i, 2] + a * force[i, 2] + omega[i, 0] * ry - omega[i, 1] * rx
+        ux, uy, uz = _rock_velocity_at(pos, vel, force, omega, mass, rock[k], P[k], h)
         vr[k] = n[k, 0] * ux + n[k, 1] * uy + n[k, 2] * uz
         s = 0.0
         for u in range(U):
