@@ -37,15 +37,6 @@ def run_to(a, out):
     return sim, summary
 
 
-def node_forces(dem, ts, x):
-    """The rocks' forces on the set's nodes (n, 3) [N] with the nodes at x (no time passes)."""
-    ts.x[:] = x
-    ts.set_nodes(ts.x, ts.v)
-    dem._forces_valid = False          # recompute at the new positions (a benchmark's probe)
-    dem.initial_forces()
-    return ts.node_force.copy()
-
-
 def contact_stiffness(sim, eps=1e-7):
     """K_c (3N, 3N) [N/m] in the structure's dofs, symmetrised, and the total contact force."""
     import scipy.sparse as sp
@@ -53,7 +44,7 @@ def contact_stiffness(sim, eps=1e-7):
     ts = dem.triangle_sets[sim.net_set]
     gid = np.asarray(sim.interface.nodes)
     x0 = ts.x.copy()
-    f0 = node_forces(dem, ts, x0)
+    f0 = dem.forces_at(sim.net_set, x0)
     touched = np.nonzero(np.abs(f0).sum(1))[0]
     centre = x0[touched].mean(0)
     tri = np.asarray(sim.interface.triangles)
@@ -66,12 +57,12 @@ def contact_stiffness(sim, eps=1e-7):
             xp, xm = x0.copy(), x0.copy()
             xp[i, a] += eps
             xm[i, a] -= eps
-            df = (node_forces(dem, ts, xp) - node_forces(dem, ts, xm)) / (2 * eps)
+            df = (dem.forces_at(sim.net_set, xp) - dem.forces_at(sim.net_set, xm)) / (2 * eps)
             j, b = np.nonzero(df)
             rows += list(3 * gid[j] + b)
             cols += [3 * gid[i] + a] * len(j)
             vals += list(-df[j, b])
-    node_forces(dem, ts, x0)
+    dem.forces_at(sim.net_set, x0)
     n = 3 * sim.structure.state.N
     K = sp.csr_matrix((vals, (rows, cols)), shape=(n, n))
     return 0.5 * (K + K.T), float(np.linalg.norm(f0.sum(0)))

@@ -352,6 +352,18 @@ class DemSystem:
             self._run(0.0, False, False)
             self._forces_valid = True
 
+    def forces_at(self, set_id, x):
+        """The rocks' forces on the nodes of triangle set set_id (n_nodes, 3) [N, a copy] with
+        its nodes moved to x (n_nodes, 3) [m], nothing else changed and no time passing (the
+        contact pass at dt = 0, as initial_forces): a probe, e.g. for the contact's stiffness
+        by finite differences. The set keeps x (copied into its node array)."""
+        ts = self.triangle_sets[set_id]
+        ts.x[:] = x
+        ts.set_nodes(ts.x, ts.v)
+        self._forces_valid = False
+        self.initial_forces()
+        return ts.node_force.copy()
+
     def step(self, dt):
         """Advance all rocks by dt (s): velocity Verlet + free-rotor splitting; contacts at the
         new positions.  Warns (warnings.warn) if dt resolves a contact by fewer than 20 steps."""

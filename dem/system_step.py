@@ -23,9 +23,9 @@ from .compat import compiled_entry
 from .contact_search import pair_list_valid
 from .rigid_body import kick, kick_drift
 from .triangle_contact import scratch_views, triangle_contacts
-from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_DASHPOTS, I_EXPORT, I_STIFFNESS,
-                           I_HAS_PAIRS, I_MOVING, I_NODES_SET, I_PARITY, I_SADDLES, I_TERMS,
-                           I_TOUCHED)
+from .triangle_set import (F_ACC, F_BOUND, F_SKIN, I_CONTACTS, I_DASHPOTS, I_EXPORT,
+                           I_HAS_PAIRS, I_MOVING, I_NODES_SET, I_PARITY, I_SADDLES, I_STIFFNESS,
+                           I_TERMS, I_TOUCHED)
 from .walls import plane_contacts
 
 R_POS, R_VEL, R_ANGMOM, R_OMEGA, R_FORCE, R_TORQUE, R_INERTIA = range(7)

@@ -111,21 +111,13 @@ def _net_case(bowl):
     return s, ts
 
 
-def _forces(s, ts, x):
-    ts.x[:] = x
-    ts.set_nodes(ts.x, ts.v)
-    s._forces_valid = False
-    s.initial_forces()
-    return ts.node_force.copy()
-
-
 @pytest.mark.parametrize("bowl", [False, True])
 def test_exported_node_stiffness_is_the_node_force_derivative(bowl):
     """TriangleSet.node_stiffness summed per node = -d(node force)/d(node position) (central
     differences of the whole contact pass), on a flat grid and in a bowl (saddle terms)."""
     s, ts = _net_case(bowl)
     x0 = ts.x.copy()
-    _forces(s, ts, x0)
+    s.forces_at(0, x0)
     nodes, rocks, H = ts.node_stiffness()
     assert len(nodes) and (rocks == 0).all()
     Hn = np.zeros((len(x0), 3, 3))
@@ -138,7 +130,7 @@ def test_exported_node_stiffness_is_the_node_force_derivative(bowl):
             xp, xm = x0.copy(), x0.copy()
             xp[i, a] += eps
             xm[i, a] -= eps
-            F[:, a] = -(_forces(s, ts, xp)[i] - _forces(s, ts, xm)[i]) / (2 * eps)
+            F[:, a] = -(s.forces_at(0, xp)[i] - s.forces_at(0, xm)[i]) / (2 * eps)
         worst = max(worst, np.abs(Hn[i] - 0.5 * (F + F.T)).max())
         scale = max(scale, np.abs(F).max())
     assert scale > 1e4                   # a stiff contact (N/m)
