@@ -21,9 +21,11 @@ explicit) gives for the K dashpots of the step
 
 with r0 the rate at v0 and G_i = diag(g) of node i, i.e. the symmetric positive definite system
 (C^-1 + B) F = r0, with the clip F_k >= -f_e,k (a dashpot never pulls the contact into
-tension), solved exactly by an active set (K is a handful). The node forces -w F n enter this
-step's f_ext; the rocks receive +F n dt at P as an impulse at the start of their DEM step over
-the same interval, spread evenly over its sub-steps (DemSystem.apply_impulses). Action =
+tension), solved exactly by an active set (K: one per contact term with a dashpot, about a
+hundred in a deep pocket of a fine net; B is summed over the nodes two dashpots share). The
+node forces -w F n enter this step's f_ext; the rocks receive +F n dt at P as an impulse at
+the start of their DEM step over the same interval, spread evenly over its sub-steps
+(DemSystem.apply_impulses). Action =
 reaction at the same point P in the same interval: the linear and angular momentum of rock +
 net are conserved to round-off, as with the explicit dashpot.
 
@@ -418,14 +420,12 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, G, rock, P, pos, vel, ome
         r0[k] = s - vr[k]
     # A = C^-1 + B: B_kl = sum_u W_ku W_lu n_k . G_u n_l (the nodes at the half step)
     # + n_k . n_l dt / (2 m) for dashpots on the same rock (its centre at the half step)
+    B = _node_coupling(first, inv, W, n, G)
     A = np.zeros((K, K))
     for k in range(K):
         A[k, k] = 1.0 / c[k]
         for l in range(K):
-            b = 0.0
-            for u in range(U):
-                if W[k, u] != 0.0 and W[l, u] != 0.0:
-                    b += W[k, u] * W[l, u] * _quad(n[k], G[u], n[l])
+            b = B[k, l]
             if rock[k] == rock[l]:
                 b += 0.5 * h / mass[rock[k]] * (n[k, 0] * n[l, 0] + n[k, 1] * n[l, 1] + n[k, 2] * n[l, 2])
             A[k, l] += b
@@ -454,6 +454,42 @@ def implicit_dashpots(first, inv, w, n, c, fe, vp, v0, G, rock, P, pos, vel, ome
             gf = G[u, a, 0] * f[u, 0] + G[u, a, 1] * f[u, 1] + G[u, a, 2] * f[u, 2]
             work_n += dt * f[u, a] * 0.5 * (vp[u, a] + v0[u, a] + gf)
     return work_n, work_r
+
+
+@numba.njit(cache=True)
+def _node_coupling(first, inv, W, n, G):
+    """B (K, K): B_kl = sum_u W_ku W_lu n_k . G_u n_l, summed over the nodes u two dashpots
+    share (in increasing u), by the node -> dashpot incidence: a pocket's hundred dashpots of
+    three nodes each cost their shared nodes, not K^2 U."""
+    K, U = W.shape
+    start = np.zeros(U + 1, np.int64)
+    last = np.full(U, -1, np.int64)
+    for k in range(K):
+        for e in range(first[k], first[k + 1]):
+            u = inv[e]
+            if last[u] != k:
+                last[u] = k
+                start[u + 1] += 1
+    for u in range(U):
+        start[u + 1] += start[u]
+    of = np.empty(start[U], np.int64)
+    fill = start[:U].copy()
+    last[:] = -1
+    for k in range(K):
+        for e in range(first[k], first[k + 1]):
+            u = inv[e]
+            if last[u] != k:
+                last[u] = k
+                of[fill[u]] = k
+                fill[u] += 1
+    B = np.zeros((K, K))
+    for u in range(U):
+        for p in range(start[u], start[u + 1]):
+            k = of[p]
+            for q in range(start[u], start[u + 1]):
+                l = of[q]
+                B[k, l] += W[k, u] * W[l, u] * _quad(n[k], G[u], n[l])
+    return B
 
 
 @numba.njit(cache=True)

@@ -40,27 +40,36 @@ Gradient of one term: d(d_sigma)/dc = n, d(d_sigma)/dX_i = -w_i n (envelope theo
 barycentric weights of the closest point on the cell), i.e. exactly the usual face / edge /
 vertex contact force F = c_sigma F_hertz n on the rock at P, -w_i F on node i.
 
-Dissipative parts (not from U).  Friction: every term has a Mindlin tangential spring with
-its own history and Coulomb limit, its force, dissipation and stored energy multiplied by its
-coefficient (the saddles' friction is subtracted; measured: a few 0.1 J of transient negative
-friction dissipation in the demo).  Normal dashpot (clipped: it never pulls):
-- no saddle term (flat, convex surfaces, separate contacts such as a sharp V): every term is
-  a full Hertz-Mindlin contact with its own dashpot, dissipative term by term;
-- with saddle terms (a concave pocket, e.g. the funnel a sphere presses into a net vertex):
-  ONE dashpot per sphere and surface, along the resultant elastic force, with the stiffness
-  of the Hertz overlap that carries that force, acting at the average of the terms' contact
-  points and surface velocities weighted by |c| x elastic force (positive node weights, so
-  a node never takes more than the whole dashpot).  Why: subtracted per-term dashpots make
-  an indefinite damping matrix; under a 100 kg sphere landing with e = 0.3 on a 0.42 kg net
-  vertex they summed to ~2.5x one contact's dashpot on that node (c dt/m = 1.25), drove it
-  at the Nyquist frequency and put +46 % energy into the coupled system (measured; now
-  3e-5).  Its dissipation, Fd * rate * dt, is >= 0; the terms' Coulomb limits use their
-  elastic force scaled by (F_el + Fd)/F_el.
-With e = 1, mu = 0 none of this acts.
-The tangential
+Dissipative parts (not from U): the normal dashpot (clipped: it never pulls) and the Mindlin
+friction spring with its Coulomb limit.
+- No saddle term (flat, convex surfaces, separate contacts such as a sharp V): every term is
+  a full Hertz-Mindlin contact with its own dashpot and its own spring, its force,
+  dissipation and stored energy multiplied by its coefficient; dissipative term by term.
+- With saddle terms (a concave pocket, e.g. the funnel a sphere presses into a net vertex):
+  the dashpot and the spring of ONE Hertz contact per sphere and surface, the one that
+  carries the resultant elastic force F_el (its overlap from the law's elastic_force
+  inverted).  The spring acts along F_el at the average of the terms' contact points and
+  surface velocities weighted by |c| x elastic force (positive node weights, so a node never
+  takes more than the whole contact), Coulomb limit mu (F_el + F_d), F_d that dashpot at the
+  patch's mean approach rate.  The dashpot is shared by the positive terms, c fe / (sum of
+  the positive terms' c fe) each, each share along its term's own normal at its own point
+  and clipped at that share of F_el.  Why: subtracted per-term dashpots and springs are
+  negative dampers and stiffnesses on light nodes.  Under a 100 kg sphere landing with
+  e = 0.3 on a 0.42 kg net vertex the dashpots summed to ~2.5x one contact's on that node
+  (c dt/m = 1.25), drove it at the Nyquist frequency and put +46 % energy into the coupled
+  system; on a 128 x 128 net the saddles' friction springs fed 192 J of 800 J in by
+  t = 0.065 s and stopped the run at any step.  And the shares, not one dashpot at the
+  average point: one dashpot ties all of a pocket's nodes to one heavily overdamped rate
+  (c dt / m ~ 200 on 3 g nodes), and with a stiff contact (E_DE = 1e8, e = 0.3, 128 x 128)
+  it pumped 470 J into the nodes' relative motion by t = 0.11 s (measured; the shares: energy
+  balance 3e-5).  Each share's dissipation, F_d * rate * dt, is >= 0; the spring's is that of
+  one point contact.
+With e = 1, mu = 0 none of this acts.  The tangential
 history is keyed by feature; a term that has no history of its own continues (one-to-one) the
 unclaimed old term of this sphere on a neighbouring feature with the most similar normal, so a
-contact sliding across edges keeps its spring and its stored energy is counted once.
+contact sliding across edges keeps its spring and its stored energy is counted once.  A
+patch's spring (key kind PATCH) continues the sphere's old patch spring, else its old spring
+of the most stored energy; when the patch ends, a term continues it as a neighbour.
 
 Force exchange: the contact point P = sum_i w_i x_i over the feature's nodes.  The rock
 receives F at P; node i receives -w_i F.  Because sum w_i = 1 and sum w_i x_i = P, forces and
@@ -87,6 +96,7 @@ from .rigid_body import add_force_at, point_velocity
 from .triangle_geometry import EDGE, FACE, VERTEX, _edge, closest_feature
 
 MAXC = 2048  # distinct touching features per sphere kept (a larger count sets the overflow flag)
+PATCH = 3    # history key kind of a concave patch's one friction spring (after FACE, EDGE, VERTEX)
 
 
 def new_scratch(n_nodes, n_tri):
@@ -291,7 +301,8 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     ehead = nscr[:, 1]      # node -> first entry of the edges starting at it (-1: none)
     cap_h = nh_key.shape[0]
     cap_t = touched_new.shape[0]
-    nc = 0
+    nc = 0              # history rows written
+    nterms = 0
     nneg = 0
     net = 0
     nt = 0
@@ -410,6 +421,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         # ---- geometry of the features with a non-zero net coefficient (compacted); the
         # same pass clears the per-node slots for the next sphere
         nk = 0
+        nsad = 0
         for x in range(m):
             kx = ck[x, 0]
             if kx == VERTEX:
@@ -418,6 +430,8 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                 ehead[ck[x, 1]] = -1
             if cc[x] == 0:
                 continue
+            if cc[x] < 0:
+                nsad += 1
             Px, Py, Pz = _at_feature(cnd, cw, x, X)
             dx = px - Px
             dy = py - Py
@@ -448,16 +462,31 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             gd[nk] = d
             gx[nk] = x
             nk += 1
+        # without saddle terms every term is a separate contact with its own dashpot and
+        # friction spring; with saddles (a concave patch), whose subtracted dashpots and
+        # springs are negative dampers and stiffnesses on light net nodes, the sphere gets one
+        # friction spring for the whole surface and one dashpot shared by its positive terms
+        # (module docstring)
+        patch = nsad > 0
         # ---- tangential history, one old contact to at most one new one: the same feature
         # first, then a neighbouring feature of this sphere (a contact that moved across an
-        # edge or vertex) with the most similar normal
+        # edge or vertex) with the most similar normal; a patch's spring continues the old
+        # patch spring, else the old spring that stored the most energy
         h0 = h_off[s]
         nold = h_off[s + 1] - h0
         if nold > MAXC:
             nold = MAXC
         for o in range(nold):
             used[o] = 0
-        for y in range(nk):
+        phist = -1
+        if patch:
+            nk_hist = 0
+            phist = _patch_history(h_key, h_xi, h0, nold)
+            if phist >= 0:
+                used[phist - h0] = 1
+        else:
+            nk_hist = nk
+        for y in range(nk_hist):
             x = gx[y]
             hist[y] = -1
             for o in range(nold):
@@ -468,7 +497,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                     hist[y] = oo
                     used[o] = 1
                     break
-        for y in range(nk):
+        for y in range(nk_hist):
             if hist[y] >= 0:
                 continue
             x = gx[y]
@@ -497,23 +526,24 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         pr = par[ir]
         ms = mass[ir]
         fsum = 0.0          # sum of |c| x elastic normal force (N)
+        spos = 0.0          # sum of c x elastic normal force over the positive terms (N)
         Ex = 0.0            # resultant elastic force on the rock (N)
         Ey = 0.0
         Ez = 0.0
-        Bx = 0.0            # sum |c| fe P and sum |c| fe V: the dashpot's point and surface
-        # velocity are averages with positive weights (saddle terms would make them
+        Bx = 0.0            # sum |c| fe P and sum |c| fe V: the patch spring's point and
+        # surface velocity are averages with positive weights (saddle terms would make them
         # extrapolations, ill-conditioned where the coefficients nearly cancel)
         By = 0.0
         Bz = 0.0
         Ux = 0.0
         Uy = 0.0
         Uz = 0.0
-        nsad = 0
+        fdom = 0.0          # the largest positive term's elastic force, triangle, overlap
+        tdom = -1
+        ddom = 0.0
         for y in range(nk):
             x = gx[y]
             c = cc[x]
-            if c < 0:
-                nsad += 1
             Vx, Vy, Vz = _at_feature(cnd, cw, x, V)
             fscr[y, 17] = Vx
             fscr[y, 18] = Vy
@@ -528,6 +558,12 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                       - elastic_force(dl * (1.0 - 1e-4), r, pr)) / (2e-4 * dl)
                 nks = _stiffness_blocks(ks, ki, nks, X, cnd, cw, x, ck[x, 0], c, gn[y], gd[y], fe,
                                         kn, ir, Dh, Hh)
+            if c > 0:
+                spos += c * fe
+                if fe > fdom:
+                    fdom = fe
+                    tdom = ck[x, 3]
+                    ddom = r - gd[y]
             cf = c * fe
             Ex += cf * gn[y, 0]
             Ey += cf * gn[y, 1]
@@ -542,16 +578,15 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             Uz += cf * Vz
         Fel = math.sqrt(Ex * Ex + Ey * Ey + Ez * Ez)
         Fd = 0.0            # dashpot force along nb (N)
-        lam = 1.0           # normal force / elastic normal force (Coulomb limits)
-        dfac = 0.0          # Fd / fsum: term y carries |c| fe_y dfac of the dashpot
+        tfac = 0.0          # 1 / fsum: term y carries |c| fe_y tfac of the patch's friction
         nbx = 0.0
         nby = 0.0
         nbz = 0.0
-        # without saddle terms every term is a separate contact and keeps its own dashpot
-        # (dissipative term by term); with saddles, whose subtracted dashpots can feed energy
-        # into light net nodes, the sphere gets one dashpot for the whole surface
-        patch = nsad > 0
-        if patch and Fel > 0.0 and fsum > 0.0 and has_dashpot(pr):
+        t0 = 0.0            # the patch's friction force on the rock (N)
+        t1 = 0.0
+        t2 = 0.0
+        pdash = False       # the patch's dashpot acts (shared by its positive terms)
+        if patch and Fel > 0.0 and fsum > 0.0:
             nbx = Ex / Fel
             nby = Ey / Fel
             nbz = Ez / Fel
@@ -567,31 +602,50 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             vy -= Uy * inv
             vz -= Uz * inv
             rate = -(vx * nbx + vy * nby + vz * nbz)
-            # the dashpot of the contact that carries the resultant elastic force
-            Fd = patch_dashpot(Fel, rate, r, ms, pr)
-            if Fd < -Fel:
-                Fd = -Fel                  # a dashpot never pulls
-            lam = (Fel + Fd) / Fel
-            if dexp:
-                # the one dashpot of the patch, at the force-weighted point and weights
-                if nd == dP.shape[0] or ne + 3 * nk > dN.shape[0]:
-                    overflow = True
-                else:
-                    _dashpot_row(dP, dI, nd, ir, Px, Py, Pz, nbx, nby, nbz,
-                                 patch_dashpot(Fel, 1.0, r, ms, pr), Fel)
-                    for y in range(nk):
-                        x = gx[y]
-                        ne = _dashpot_nodes(dW, dN, ne, cnd, cw, x,
-                                            abs(cc[x] * fscr[y, 20]) * inv)
-                    dI[nd, 2] = ne
-                    nd += 1
+            pdash = has_dashpot(pr) and spos > 0.0
+            if pdash:
+                # the dashpot of the contact that carries the resultant elastic force, at the
+                # patch's mean rate: the Coulomb limit's estimate (the dashpot itself acts
+                # term by term, below)
+                Fd = patch_dashpot(Fel, rate, r, ms, pr)
+                if Fd < -Fel:
+                    Fd = -Fel                  # a dashpot never pulls
+            if nc == cap_h:
+                overflow = True
             else:
-                dfac = Fd * inv
-                acc[0] += Fd * rate * dt       # >= 0
+                # the friction spring of that contact, at the same point, limit mu (Fel + Fd)
+                if phist >= 0:
+                    _continue_spring(nh_xi, nc, h_key, h_xi, phist, 1, acc)
+                else:
+                    nh_xi[nc, :] = 0.0
+                    if -rate > max_rate:
+                        max_rate = -rate
+                # the overlap that carries Fel: the law's elastic_force inverted by bisection
+                lo = 0.0
+                dlb = ddom
+                for _ in range(60):
+                    if elastic_force(dlb, r, pr) >= Fel:
+                        break
+                    lo = dlb
+                    dlb *= 2.0
+                for _ in range(40):
+                    mid = 0.5 * (lo + dlb)
+                    if elastic_force(mid, r, pr) < Fel:
+                        lo = mid
+                    else:
+                        dlb = mid
+                t0, t1, t2, d_t, e_t = tangential_force(
+                    Fel + Fd, dlb, r, vx + rate * nbx, vy + rate * nby, vz + rate * nbz,
+                    nbx, nby, nbz, nh_xi[nc], pr, dt)
+                acc[1] += d_t
+                e_el += e_t
+                tfac = inv
+                _history_row(nh_key, nh_n, nc, PATCH, -1, -1, tdom, 1, nbx, nby, nbz)
+                nc += 1
         for y in range(nk):
             x = gx[y]
             c = cc[x]
-            if nc == cap_h:
+            if nc == cap_h and not patch:
                 overflow = True
                 nk = y          # the terms not evaluated get no force
                 break
@@ -607,28 +661,43 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             vy -= fscr[y, 18]
             vz -= fscr[y, 19]
             vn = vx * nx + vy * ny + vz * nz
-            o = hist[y]
-            if o >= 0:
-                if h_key[o, 4] != c:
-                    # continued with another coefficient: its stored energy counts c/c_old
-                    # times; book the difference
-                    acc[1] += (h_key[o, 4] - c) * h_xi[o, 3]
-                nh_xi[nc, 0] = h_xi[o, 0]
-                nh_xi[nc, 1] = h_xi[o, 1]
-                nh_xi[nc, 2] = h_xi[o, 2]
-                nh_xi[nc, 3] = h_xi[o, 3]
-            else:
-                nh_xi[nc, 0] = 0.0
-                nh_xi[nc, 1] = 0.0
-                nh_xi[nc, 2] = 0.0
-                nh_xi[nc, 3] = 0.0
-                if c > 0 and -vn > max_rate:
-                    max_rate = -vn
             dl = r - gd[y]
             fe = fscr[y, 20]
-            fn = lam * fe
             fa = fe             # the normal force applied here (elastic if exported)
-            if not patch:
+            if patch:
+                # friction: the patch's, shared by |c| fe; the patch's dashpot: a positive
+                # term's share c fe / spos of it, along its own normal at its own point
+                e_el += c * elastic_energy(fe, dl, r, pr)
+                tt = abs(c * fe) * tfac
+                g0 = tt * t0
+                g1 = tt * t1
+                g2 = tt * t2
+                if pdash and c > 0:
+                    share = c * fe / spos
+                    if dexp:
+                        if nd == dP.shape[0] or ne + 3 > dN.shape[0]:
+                            overflow = True
+                        else:
+                            _dashpot_row(dP, dI, nd, ir, gP[y, 0], gP[y, 1], gP[y, 2], nx,
+                                         ny, nz, share * patch_dashpot(Fel, 1.0, r, ms, pr),
+                                         share * Fel)
+                            ne = _dashpot_nodes(dW, dN, ne, cnd, cw, x, 1.0)
+                            dI[nd, 2] = ne
+                            nd += 1
+                    else:
+                        fd = share * patch_dashpot(Fel, -vn, r, ms, pr)
+                        if fd < -share * Fel:
+                            fd = -share * Fel      # a dashpot never pulls
+                        fa = fe + fd / c
+                        acc[0] += fd * (-vn) * dt  # >= 0
+            else:
+                o = hist[y]
+                if o >= 0:
+                    _continue_spring(nh_xi, nc, h_key, h_xi, o, c, acc)
+                else:
+                    nh_xi[nc, :] = 0.0
+                    if c > 0 and -vn > max_rate:
+                        max_rate = -vn
                 fn = damped_normal(fe, dl, -vn, r, ms, pr)
                 if dexp and has_dashpot(pr):
                     if nd == dP.shape[0] or ne + 3 > dN.shape[0]:
@@ -642,28 +711,25 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                 else:
                     fa = fn
                     acc[0] += c * (fn - fe) * (-vn) * dt
-            f0, f1, f2, d_t, e_t = tangential_force(
-                fn, dl, r, vx - vn * nx, vy - vn * ny, vz - vn * nz,
-                nx, ny, nz, nh_xi[nc], pr, dt)
+                f0, f1, f2, d_t, e_t = tangential_force(
+                    fn, dl, r, vx - vn * nx, vy - vn * ny, vz - vn * nz,
+                    nx, ny, nz, nh_xi[nc], pr, dt)
+                acc[1] += c * d_t
+                e_el += c * (elastic_energy(fe, dl, r, pr) + e_t)
+                g0 = c * f0
+                g1 = c * f1
+                g2 = c * f2
+                _history_row(nh_key, nh_n, nc, ck[x, 0], ck[x, 1], ck[x, 2], ck[x, 3], c,
+                             nx, ny, nz)
+                nc += 1
             if c < 0:
                 nneg += 1
             net += c
-            acc[1] += c * d_t
-            e_el += c * (elastic_energy(fe, dl, r, pr) + e_t)
+            nterms += 1
             cf = c * fa
-            dd = abs(c * fe) * dfac
-            Fx = cf * nx + dd * nbx + c * f0
-            Fy = cf * ny + dd * nby + c * f1
-            Fz = cf * nz + dd * nbz + c * f2
-            nh_key[nc, 0] = ck[x, 0]
-            nh_key[nc, 1] = ck[x, 1]
-            nh_key[nc, 2] = ck[x, 2]
-            nh_key[nc, 3] = ck[x, 3]
-            nh_key[nc, 4] = c
-            nh_n[nc, 0] = nx
-            nh_n[nc, 1] = ny
-            nh_n[nc, 2] = nz
-            nc += 1
+            Fx = cf * nx + g0
+            Fy = cf * ny + g1
+            Fz = cf * nz + g2
             add_force_at(force, torque, ir, rx, ry, rz, Fx, Fy, Fz)
             for k in range(3):
                 node = cnd[x, k]
@@ -684,7 +750,47 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
     if nks < 0:
         overflow = True
         nks = 0
-    return nc, nt, max_rate, overflow, nneg, net, nd, nks
+    return nterms, nt, max_rate, overflow, nneg, net, nd, nks
+
+
+@numba.njit(cache=True)
+def _patch_history(h_key, h_xi, h0, nold):
+    """The old history row a patch's friction spring continues: the sphere's old patch
+    spring, else its positive spring of the most stored energy (-1: none)."""
+    best = -1
+    e_best = -1.0
+    for o in range(h0, h0 + nold):
+        if h_key[o, 0] == PATCH:
+            return o
+        if h_key[o, 4] > 0 and h_key[o, 4] * h_xi[o, 3] > e_best:
+            e_best = h_key[o, 4] * h_xi[o, 3]
+            best = o
+    return best
+
+
+@numba.njit(cache=True)
+def _continue_spring(nh_xi, k, h_key, h_xi, o, c, acc):
+    """New history row k continues old row o with coefficient c: its stored energy counted
+    c / c_old times, the difference booked as friction dissipation (acc[1])."""
+    if h_key[o, 4] != c:
+        acc[1] += (h_key[o, 4] - c) * h_xi[o, 3]
+    nh_xi[k, 0] = h_xi[o, 0]
+    nh_xi[k, 1] = h_xi[o, 1]
+    nh_xi[k, 2] = h_xi[o, 2]
+    nh_xi[k, 3] = h_xi[o, 3]
+
+
+@numba.njit(cache=True)
+def _history_row(nh_key, nh_n, k, kind, a, b, tri, c, nx, ny, nz):
+    """New history row k: key (kind, a, b, tri, coefficient c), normal n."""
+    nh_key[k, 0] = kind
+    nh_key[k, 1] = a
+    nh_key[k, 2] = b
+    nh_key[k, 3] = tri
+    nh_key[k, 4] = c
+    nh_n[k, 0] = nx
+    nh_n[k, 1] = ny
+    nh_n[k, 2] = nz
 
 
 # the exported dashpots (triangle_contacts with dexp): float rows dsf = [P (3), n (3), c, F_e]

@@ -273,3 +273,39 @@ def test_funnel_contact_restitution_and_dissipation():
     assert saddles > 0 and diss > 0.0
     assert e_flat == pytest.approx(0.6, rel=0.01)
     assert e_funnel == pytest.approx(e_flat, rel=0.02), (e_funnel, e_flat)
+
+
+def test_pocket_friction_like_one_contact():
+    """A sphere landing obliquely and spinning (mu 0.4, e = 1) in a bowl of 1.5 cm triangles
+    (7 saddle terms): the pocket's friction is one spring (dem.triangle_contact), so it books
+    like a point contact. The incremental spring books negative dissipation in single steps
+    while its stiffness grows with the overlap (the law's; 6.2e-4 J in a step on the flat
+    mesh); subtracted saddle springs booked 60x that (3.8e-2 J), the one spring 4.4x (2.8e-3
+    J). Bound: 10x the flat contact's. The rock's energy (kinetic + contact stored) never
+    grows by more than the step's round-off of the Hertz contact (2.5e-5 measured)."""
+    rough = ContactMaterial(1e7, 0.25, friction=0.4, restitution=1.0)
+    sphere = Cluster.sphere(0.1, density=2500.0)
+
+    def land_in(k):
+        nodes, tris = grid_mesh(n=24, h=0.015)
+        nodes[:, 1] = k * (nodes[:, 0] ** 2 + nodes[:, 2] ** 2)     # bowl, curvature 2k
+        s = DemSystem(gravity=(0, 0, 0))
+        s.add_rock(sphere, rough, position=(0.0, 0.1 + 1e-6, 0.0), velocity=(1.5, -3.0, 0.0),
+                   angular_velocity=(0.0, 0.0, 20.0))
+        s.add_triangle_wall(nodes, tris, NET)
+        ts = s.triangle_sets[0]
+        e0 = s.kinetic_energy()
+        last, saddles, worst, rise = 0.0, 0, 0.0, 0.0
+        for _ in range(1500):
+            s.step(2e-5)
+            worst = min(worst, ts.dissipated_friction - last)
+            last = ts.dissipated_friction
+            saddles = max(saddles, ts.n_saddles)
+            rise = max(rise, (s.kinetic_energy() + ts.elastic_energy) / e0 - 1.0)
+        return worst, saddles, last / e0, rise
+
+    flat, _, _, _ = land_in(0.0)
+    worst, saddles, lost, rise = land_in(3.0)
+    assert saddles >= 4 and 0.1 < lost < 0.4, (saddles, lost)
+    assert flat < 0.0 and worst >= 10.0 * flat, (worst, flat)
+    assert rise < 1e-4, rise
