@@ -196,3 +196,16 @@ def test_deep_soft_contact_on_light_nodes_is_stable_at_the_auto_step(tmp_path):
     assert a["v"] > 0.5                    # it rebounds
     traj, F, v = _agree(a, b)
     assert traj <= 0.005 and abs(F) <= 0.02 and abs(v) <= 0.05, (traj, F, v)
+
+
+def test_stiff_damped_pocket_is_stable_at_the_auto_step(tmp_path):
+    """96 x 96 net, the sphere with E_DE = 1e8, e = 0.3 and the demo's friction: a deep pocket
+    with ~100 contact terms. Its dashpot is shared by the positive terms, each share on its
+    own term's nodes (dem.triangle_contact); one dashpot at the pocket's average point tied
+    all its nodes to one overdamped rate and stopped this run at t = 0.07 s (balance
+    +13.7 %). At the auto step the whole impact keeps the energy balance within 1e-3
+    (measured 1.3e-4) and the rock rebounds (3.29 m/s; the run at half the step: 3.29 m/s,
+    trajectory within 0.02 %, peak force 0.28 %)."""
+    a = _impact(tmp_path, "a", 96, 0.3, 1e8, "implicit")
+    assert a["bal"] <= 1e-3, a["bal"]
+    assert a["v"] > 2.0, a["v"]
