@@ -621,6 +621,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
                     if -rate > max_rate:
                         max_rate = -rate
                 # the overlap that carries Fel: the law's elastic_force inverted by bisection
+                # (inline, as kn above: a law's kernel copy rebinds elastic_force here only)
                 lo = 0.0
                 dlb = ddom
                 for _ in range(60):
