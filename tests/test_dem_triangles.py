@@ -246,9 +246,9 @@ def test_fold_contact_is_continuous_from_flat_to_sharp():
 def test_funnel_contact_restitution_and_dissipation():
     """A sphere dropped into a shallow funnel (a mesh vertex pulled 5 mm down, the case whose
     per-term dashpots once fed a light net node): its contact has saddle terms, so it gets
-    one dashpot for the whole surface. It must rebound with the prescribed restitution like
-    a flat impact (measured 0.59991 vs 0.59999), and the normal-dashpot dissipation must never
-    decrease."""
+    one dashpot for the whole surface, shared by its positive terms. It must rebound with the
+    prescribed restitution like a flat impact (measured 0.60029 vs 0.59999), and the
+    normal-dashpot dissipation must never decrease."""
     smooth = ContactMaterial(1e7, 0.25, friction=0.0, restitution=0.6)
     sphere = Cluster.sphere(0.1, density=2500.0)
 

@@ -102,7 +102,8 @@ CASES = {
     "impact on a vertex": ("son", COARSE + ["rock.0.position=[0,0.6,0]", "rock.0.velocity=[0,-3,0]", "time.end=0.3"]),
     # a light centre node (0.42 kg) under a 100 kg sphere landing at rest with e = 0.3: the
     # per-term dashpots of the funnel's faces, edges and vertex once drove this node at the
-    # Nyquist frequency (+46 % energy); one dashpot per sphere and surface removed it
+    # Nyquist frequency (+46 % energy); the pocket's one dashpot, shared by its positive
+    # terms, removed it
     "damped landing on a vertex, fine net": ("son", ["rock.0.position=[0.0001,0.31,0.0002]", "rock.0.velocity=[0,0,0]",
                                                      "structure.damping=10.0", "dem.restitution=0.3", "time.end=0.5"]),
     "impact on an edge": ("son", COARSE + ["rock.0.position=[0.25,0.6,0]", "rock.0.velocity=[0,-3,0]", "time.end=0.3"]),

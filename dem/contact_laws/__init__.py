@@ -32,8 +32,8 @@ class LawFunctions(NamedTuple):
         body the force acts on, xi (4,) tangential history (updated in place).  Returns
         (F_n along n, Ft0, Ft1, Ft2, dissipated normal, dissipated friction, stored energy)
         (N, J).
-    The triangle kernel sums several terms per sphere and may give a sphere one dashpot for
-    a whole concave patch, so it needs the law in pieces:
+    The triangle kernel sums several terms per sphere and gives a concave patch one
+    friction spring and one dashpot shared by its terms, so it needs the law in pieces:
     elastic_force(delta, R, par) -> F_e (N), the conservative normal force;
     elastic_energy(fe, delta, R, par) -> its potential (J) at that overlap;
     damped_normal(fe, delta, rate, R, ms, par) -> the normal force with the dashpot (N);
