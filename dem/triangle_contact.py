@@ -577,7 +577,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             Uy += cf * Vy
             Uz += cf * Vz
         Fel = math.sqrt(Ex * Ex + Ey * Ey + Ez * Ez)
-        Fd = 0.0            # dashpot force along nb (N)
+        Fd = 0.0            # the patch's dashpot estimate along nb (N): its Coulomb limit
         tfac = 0.0          # 1 / fsum: term y carries |c| fe_y tfac of the patch's friction
         nbx = 0.0
         nby = 0.0
@@ -586,7 +586,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
         t1 = 0.0
         t2 = 0.0
         pdash = False       # the patch's dashpot acts (shared by its positive terms)
-        if patch and Fel > 0.0 and fsum > 0.0:
+        if patch and Fel > 0.0 and spos > 0.0:
             nbx = Ex / Fel
             nby = Ey / Fel
             nbz = Ez / Fel
@@ -602,7 +602,7 @@ def triangle_contacts(dt, X, V, tc, pair_off, pair_tri, sph_x, sph_r,
             vy -= Uy * inv
             vz -= Uz * inv
             rate = -(vx * nbx + vy * nby + vz * nbz)
-            pdash = has_dashpot(pr) and spos > 0.0
+            pdash = has_dashpot(pr)
             if pdash:
                 # the dashpot of the contact that carries the resultant elastic force, at the
                 # patch's mean rate: the Coulomb limit's estimate (the dashpot itself acts
